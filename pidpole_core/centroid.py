@@ -1,0 +1,119 @@
+"""Robust centroid of a stable set and its modality (method.md §9)."""
+
+from __future__ import annotations
+
+import numpy as np
+from sklearn.cluster import KMeans
+from sklearn.metrics import silhouette_score
+
+__all__ = ["robust_centroid"]
+
+#: Silhouette above which a k > 1 clustering is taken as real structure ("strong" in
+#: Kaufman & Rousseeuw's scale); a single convex blob cut by k-means scores well below it.
+SILHOUETTE_THRESHOLD = 0.7
+_MODALITY_SUBSAMPLE = 20000
+_SILHOUETTE_SAMPLE = 4000
+
+
+def _cluster_summary(points: np.ndarray, centre: np.ndarray) -> dict:
+    d2 = np.sum((points - centre) ** 2, axis=1)
+    return {
+        "Kp": float(centre[0]),
+        "Ki": float(centre[1]),
+        "Kd": float(centre[2]),
+        "size": int(points.shape[0]),
+        "median_distance": float(np.median(np.sqrt(d2))),
+        "median_sq_distance": float(np.median(d2)),
+    }
+
+
+def robust_centroid(
+    points: np.ndarray,
+    *,
+    max_modes: int = 4,
+    n_init: int = 10,
+    random_state: int = 0,
+) -> dict:
+    """Centroid of the stable gains and a modality check over ``k = 1..max_modes``.
+
+    The robust gains are the k-means centroid with ``k = 1``, which is exactly the mean.
+    Modality: k-means (``n_init`` restarts) on standardised gains for ``k = 2..max_modes``,
+    scored by the silhouette on a seeded subsample; the stable set is called multimodal when
+    the best silhouette exceeds :data:`SILHOUETTE_THRESHOLD`, and then every mode is reported
+    (centroid, size, median distance, median squared distance), the largest marked.
+
+    Parameters
+    ----------
+    points : ndarray, shape (n, 3)
+        Stable ``(Kp, Ki, Kd)``.
+
+    Returns
+    -------
+    dict
+        ``Kp, Ki, Kd, n_stable, median_distance, median_sq_distance, modes, modality``.
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(0)
+    >>> two = np.vstack([rng.normal(0, 0.1, (300, 3)), rng.normal(5, 0.1, (100, 3))])
+    >>> res = robust_centroid(two)
+    >>> res["modality"]["k"], [m["size"] for m in res["modes"]]
+    (2, [300, 100])
+    """
+    pts = np.asarray(points, dtype=float)
+    if pts.ndim != 2 or pts.shape[1] != 3:
+        raise ValueError("points must have shape (n, 3)")
+    n = pts.shape[0]
+    if n == 0:
+        raise ValueError("no stable points")
+    centre = pts.mean(axis=0)
+    whole = _cluster_summary(pts, centre)
+    result = {
+        "Kp": whole["Kp"],
+        "Ki": whole["Ki"],
+        "Kd": whole["Kd"],
+        "n_stable": n,
+        "median_distance": whole["median_distance"],
+        "median_sq_distance": whole["median_sq_distance"],
+    }
+    scale = pts.std(axis=0)
+    scale[scale == 0] = 1.0
+    z = (pts - centre) / scale
+    rng = np.random.default_rng(random_state)
+    sub = z if n <= _MODALITY_SUBSAMPLE else z[rng.choice(n, _MODALITY_SUBSAMPLE, replace=False)]
+    scores: dict[str, float] = {}
+    best_k, best_score, best_model = 1, -1.0, None
+    for k in range(2, max_modes + 1):
+        if sub.shape[0] < 10 * k:
+            break
+        model = KMeans(n_clusters=k, n_init=n_init, random_state=random_state).fit(sub)
+        if len(np.unique(model.labels_)) < 2:
+            continue
+        score = float(
+            silhouette_score(
+                sub,
+                model.labels_,
+                sample_size=min(_SILHOUETTE_SAMPLE, sub.shape[0]),
+                random_state=random_state,
+            )
+        )
+        scores[str(k)] = score
+        if score > best_score:
+            best_k, best_score, best_model = k, score, model
+    modes: list[dict] = []
+    if best_model is not None and best_score > SILHOUETTE_THRESHOLD:
+        labels = best_model.predict(z)
+        for label in range(best_k):
+            member = pts[labels == label]
+            if member.shape[0]:
+                modes.append(_cluster_summary(member, member.mean(axis=0)))
+        modes.sort(key=lambda mode: -mode["size"])
+    else:
+        best_k = 1
+        modes.append(whole)
+    for i, mode in enumerate(modes):
+        mode["fraction"] = mode["size"] / n
+        mode["largest"] = i == 0
+    result["modes"] = modes
+    result["modality"] = {"k": best_k, "silhouette": scores, "threshold": SILHOUETTE_THRESHOLD}
+    return result

@@ -1,0 +1,81 @@
+"""Closed-loop characteristic polynomial with a Padé delay model (method.md §4).
+
+    Delta(s) = s P(s) D_r(Ls) + K (Kd s^2 + Kp s + Ki) N_r(Ls)
+             = A(s) + Kp Bp(s) + Ki Bi(s) + Kd Bd(s)
+
+All polynomials are ascending coefficient arrays (index = power of ``s``), built by
+polynomial multiplication, never typed out expanded.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .pade import pade_polynomials
+from .plant import SOPTD
+
+__all__ = ["LoopPolynomial", "loop_polynomial"]
+
+
+def _pad(poly: np.ndarray, length: int) -> np.ndarray:
+    out = np.zeros(length)
+    out[: poly.size] = poly
+    return out
+
+
+@dataclass(frozen=True)
+class LoopPolynomial:
+    """``Delta = A + Kp Bp + Ki Bi + Kd Bd`` for one plant and Padé order.
+
+    Every term is an ascending array of length ``order + 4`` (degree ``order + 3``).
+    """
+
+    order: int
+    A: np.ndarray
+    Bp: np.ndarray
+    Bi: np.ndarray
+    Bd: np.ndarray
+
+    @property
+    def degree(self) -> int:
+        return self.A.size - 1
+
+    @property
+    def leading(self) -> float:
+        """Leading coefficient of Delta: it comes from ``A`` alone, whatever the gains."""
+        return float(self.A[-1])
+
+    def coefficients(self, Kp, Ki, Kd) -> np.ndarray:
+        """Delta's ascending coefficients, broadcast over the gains: ``(..., degree+1)``."""
+        Kp, Ki, Kd = (np.asarray(g, dtype=float)[..., None] for g in (Kp, Ki, Kd))
+        return self.A + Kp * self.Bp + Ki * self.Bi + Kd * self.Bd
+
+
+def loop_polynomial(plant: SOPTD, order: int = 3) -> LoopPolynomial:
+    """Characteristic polynomial of the PID loop around ``plant`` with an order-``order`` Padé.
+
+    Examples
+    --------
+    >>> from pidpole_core import test_bench
+    >>> lp = loop_polynomial(test_bench()["G5"], 3)
+    >>> lp.degree
+    6
+    >>> c = lp.coefficients(1.0, 0.5, 0.2) / lp.leading   # monic
+    >>> round(float(c[-1]), 12)
+    1.0
+    """
+    if plant.L <= 0.0:
+        raise ValueError("the Padé loop polynomial needs a dead time L > 0")
+    num, den = pade_polynomials(plant.L, order)
+    P = plant.denominator
+    s = np.array([0.0, 1.0])
+    n = order + 4
+    A = np.convolve(np.convolve(s, P), den)
+    Bi = plant.K * num
+    Bp = np.convolve(s, Bi)
+    Bd = np.convolve(s, Bp)
+    return LoopPolynomial(
+        order=int(order), A=_pad(A, n), Bp=_pad(Bp, n), Bi=_pad(Bi, n), Bd=_pad(Bd, n)
+    )

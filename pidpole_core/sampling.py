@@ -1,0 +1,129 @@
+"""Monte Carlo sampling of the design space (method.md §8).
+
+Samples of ``(m, zeta_cl, omega_cl)`` are drawn in fixed blocks of :data:`BLOCK_SIZE`, block
+``b`` from its own generator ``SeedSequence(seed, spawn_key=(b,))``. A sample's value depends
+only on ``(seed, its global index)``, so any split of the work into whole blocks reproduces
+the same samples, in the same order.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = [
+    "BLOCK_SIZE",
+    "PRESETS",
+    "DesignSpace",
+    "block_range",
+    "block_samples",
+    "n_blocks",
+    "split_blocks",
+]
+
+#: Samples per seeded block. Part of the reproducibility contract: changing it changes results.
+BLOCK_SIZE = 65536
+
+
+def _check_range(name: str, value) -> tuple[float, float]:
+    try:
+        lo, hi = (float(v) for v in value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a pair [lo, hi] of numbers, got {value!r}") from None
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        raise ValueError(f"{name} bounds must be finite, got [{lo}, {hi}]")
+    if lo < 0:
+        raise ValueError(f"{name} lower bound must be >= 0, got {lo}")
+    if hi < lo:
+        raise ValueError(f"{name} range is inverted: [{lo}, {hi}]")
+    return lo, hi
+
+
+@dataclass(frozen=True)
+class DesignSpace:
+    """Box of design specifications ``m x zeta_cl x omega_cl`` (each ``[lo, hi]``, ``lo >= 0``).
+
+    Examples
+    --------
+    >>> DesignSpace.preset("published").m
+    (0.0, 10.0)
+    """
+
+    m: tuple[float, float] = (1.0, 10.0)
+    zeta_cl: tuple[float, float] = (1.0, 5.0)
+    omega_cl: tuple[float, float] = (1.0, 10.0)
+
+    def __post_init__(self) -> None:
+        for name in ("m", "zeta_cl", "omega_cl"):
+            object.__setattr__(self, name, _check_range(name, getattr(self, name)))
+
+    @classmethod
+    def preset(cls, name: str) -> DesignSpace:
+        try:
+            return PRESETS[name]
+        except KeyError:
+            raise ValueError(f"preset must be one of {', '.join(PRESETS)}; got {name!r}") from None
+
+    @property
+    def lows(self) -> np.ndarray:
+        return np.array([self.m[0], self.zeta_cl[0], self.omega_cl[0]])
+
+    @property
+    def widths(self) -> np.ndarray:
+        return np.array([self.m[1], self.zeta_cl[1], self.omega_cl[1]]) - self.lows
+
+    def to_dict(self) -> dict:
+        return {"m": list(self.m), "zeta_cl": list(self.zeta_cl), "omega_cl": list(self.omega_cl)}
+
+
+#: "stated" is the box the paper states; "published" the one its stable counts follow (§8).
+PRESETS = {
+    "stated": DesignSpace((1.0, 10.0), (1.0, 5.0), (1.0, 10.0)),
+    "published": DesignSpace((0.0, 10.0), (0.0, 5.0), (0.0, 10.0)),
+}
+
+
+def n_blocks(samples: int) -> int:
+    """Number of seeded blocks covering ``samples`` samples."""
+    return -(-int(samples) // BLOCK_SIZE)
+
+
+def block_range(samples: int, block: int) -> tuple[int, int]:
+    """Global sample indices ``[start, stop)`` of ``block``."""
+    start = block * BLOCK_SIZE
+    return start, min(start + BLOCK_SIZE, int(samples))
+
+
+def block_samples(space: DesignSpace, seed: int, block: int, samples: int) -> np.ndarray:
+    """The samples of one block: array ``(3, n)`` of rows ``m, zeta_cl, omega_cl``.
+
+    Examples
+    --------
+    >>> a = block_samples(PRESETS["stated"], seed=1, block=0, samples=10)
+    >>> a.shape, bool((a[0] >= 1).all() and (a[0] <= 10).all())
+    ((3, 10), True)
+    """
+    start, stop = block_range(samples, block)
+    if stop <= start:
+        return np.empty((3, 0))
+    rng = np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(int(block),)))
+    u = rng.random((3, stop - start))
+    return space.lows[:, None] + space.widths[:, None] * u
+
+
+def split_blocks(samples: int, shards: int) -> list[tuple[int, int]]:
+    """Split the blocks of a design into at most ``shards`` contiguous ``[first, last)`` ranges.
+
+    Examples
+    --------
+    >>> split_blocks(5 * BLOCK_SIZE, 2)
+    [(0, 2), (2, 5)]
+    """
+    if int(shards) < 1:
+        raise ValueError(f"shards must be >= 1, got {shards}")
+    total = n_blocks(samples)
+    shards = min(int(shards), max(total, 1))
+    edges = [i * total // shards for i in range(shards + 1)]
+    return [(edges[i], edges[i + 1]) for i in range(shards) if edges[i + 1] > edges[i]] or [(0, 0)]
