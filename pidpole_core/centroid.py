@@ -3,16 +3,14 @@
 from __future__ import annotations
 
 import numpy as np
-from sklearn.cluster import KMeans
-from sklearn.metrics import silhouette_score
 
 __all__ = ["robust_centroid"]
 
 #: Silhouette above which a k > 1 clustering is taken as real structure ("strong" in
 #: Kaufman & Rousseeuw's scale); a single convex blob cut by k-means scores well below it.
 SILHOUETTE_THRESHOLD = 0.7
-_MODALITY_SUBSAMPLE = 20000
-_SILHOUETTE_SAMPLE = 4000
+_MODALITY_SUBSAMPLE = 5000
+_SILHOUETTE_SAMPLE = 2000
 
 
 def _cluster_summary(points: np.ndarray, centre: np.ndarray) -> dict:
@@ -60,6 +58,10 @@ def robust_centroid(
     >>> res["modality"]["k"], [m["size"] for m in res["modes"]]
     (2, [300, 100])
     """
+    # scikit-learn takes ~1 s to import: load it only when clustering actually runs
+    from sklearn.cluster import KMeans
+    from sklearn.metrics import silhouette_score
+
     pts = np.asarray(points, dtype=float)
     if pts.ndim != 2 or pts.shape[1] != 3:
         raise ValueError("points must have shape (n, 3)")

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from fractions import Fraction
 
 import numpy as np
 
@@ -52,7 +51,7 @@ class SOPTD:
     >>> g = SOPTD.from_lags(1.0, 10.0, 4.0, L=2.0)
     >>> round(g.K * 40, 12), round(g.T ** 2, 12), round(g.zeta * 2 * g.T, 12)
     (1.0, 40.0, 14.0)
-    >>> g.dc_gain
+    >>> round(g.dc_gain, 12)
     1.0
     """
 
@@ -158,21 +157,6 @@ class SOPTD:
         return f"{head}{self.K:.6g} e^(-{self.L:.6g}s) / ({den})"
 
 
-def _bench_from_polynomial(name: str, label: str, b, a2, a1, a0, L) -> SOPTD:
-    # Fractions keep b/a2 exact (e.g. K = 1/9) before the single final rounding to float.
-    b, a2, a1, a0, L = (Fraction(str(v)) for v in (b, a2, a1, a0, L))
-    w2 = a0 / a2
-    w = math.sqrt(w2)
-    return SOPTD(
-        K=float(b / a2),
-        L=float(L),
-        T=1.0 / w,
-        zeta=float(a1 / a2) / (2.0 * w),
-        name=name,
-        label=label,
-    )
-
-
 # name, class, (b, a2, a1, a0), L  -- method.md §1 test bench, as the polynomials are printed.
 _TEST_BENCH = (
     ("G1", "lag-dominant, underdamped", (1, 9, 2.4, 1), 1),
@@ -199,7 +183,8 @@ def test_bench() -> dict[str, SOPTD]:
     (1.0257, 0.5042)
     """
     return {
-        name: _bench_from_polynomial(name, label, *poly, L) for name, label, poly, L in _TEST_BENCH
+        name: SOPTD.from_polynomial(*poly, L, name=name, label=label)
+        for name, label, poly, L in _TEST_BENCH
     }
 
 

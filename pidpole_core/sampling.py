@@ -109,7 +109,8 @@ def block_samples(space: DesignSpace, seed: int, block: int, samples: int) -> np
     if stop <= start:
         return np.empty((3, 0))
     rng = np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(int(block),)))
-    u = rng.random((3, stop - start))
+    # (n, 3) row-major: sample j takes draws 3j..3j+2 whatever the block length
+    u = rng.random((stop - start, 3)).T
     return space.lows[:, None] + space.widths[:, None] * u
 
 

@@ -1,0 +1,162 @@
+"""Benchmark of the sampling pipeline (gains + stability, 12 designs) against its baselines.
+
+Run: ``.venv/bin/python benchmarks/bench_sampling.py`` (``--help`` for sizes).
+
+All three methods decide stability of the same closed-loop polynomials in the same run:
+
+* pidpole's pipeline (block-seeded sampling, coefficient matching, vectorised Routh), on one core;
+* batched eigenvalues of companion matrices (``numpy.linalg.eigvals``) on the same gains;
+* a per-sample ``numpy.roots`` loop.
+
+The baselines run on a subset and are scaled to the full size (they are linear in it). The
+machine is noisy: medians over repeats are quoted, and ratios are the figures to compare.
+A second part runs a 1e7-sample design in a child process and reports its peak resident memory.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import statistics
+import subprocess
+import sys
+import time
+
+# one core, as the target says; must be set before numpy loads its BLAS
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("MKL_NUM_THREADS", "1")
+
+import numpy as np
+
+from pidpole_core import PRESETS, DesignConfig, gains, loop_polynomial, test_bench
+from pidpole_core.pipeline import run_shard
+from pidpole_core.sampling import block_samples, n_blocks
+from pidpole_core.stability import eigen_stable, routh_hurwitz
+
+
+def _median_time(fn, repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def _subset_polynomials(config: DesignConfig, n: int) -> np.ndarray:
+    m, zc, wc = block_samples(config.space, config.seed, 0, config.samples)[:, :n]
+    lp = loop_polynomial(config.plant, config.pade_order)
+    polys = []
+    for pt, kf in config.designs:
+        Kp, Ki, Kd = gains(config.plant, m, zc, wc, pole_type=pt, kp_from=kf)
+        polys.append(lp.coefficients(Kp, Ki, Kd))
+    return np.concatenate(polys)
+
+
+def _roots_loop(polys: np.ndarray) -> np.ndarray:
+    out = np.empty(len(polys), dtype=bool)
+    for i, c in enumerate(polys):
+        out[i] = np.all(np.isfinite(c)) and bool(np.all(np.roots(c[::-1]).real < 0))
+    return out
+
+
+def _peak_memory(samples: int, plant: str) -> dict:
+    code = (
+        "import json, resource, time\n"
+        "from pidpole_core import design, test_bench\n"
+        "t = time.perf_counter()\n"
+        f"r = design(test_bench()[{plant!r}], {samples}, 1, preset='published')\n"
+        "t = time.perf_counter() - t\n"
+        "print(json.dumps({'seconds': t, 'maxrss_kb': "
+        "resource.getrusage(resource.RUSAGE_SELF).ru_maxrss,"
+        " 'stable': sum(r.counts.values())}))\n"
+    )
+    base = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            "import pidpole_core, sklearn.cluster, resource;"
+            "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)",
+        ],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    doc = json.loads(out.stdout)
+    doc["baseline_rss_kb"] = int(base.stdout)
+    return doc
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--samples", type=int, default=1_000_000)
+    p.add_argument("--plant", default="G9")
+    p.add_argument("--repeats", type=int, default=5)
+    p.add_argument("--eig-subset", type=int, default=20_000, help="samples for the eig baseline")
+    p.add_argument("--roots-subset", type=int, default=1_000, help="samples for numpy.roots")
+    p.add_argument("--memory-samples", type=int, default=10_000_000)
+    p.add_argument("--json", action="store_true")
+    args = p.parse_args(argv)
+
+    config = DesignConfig(test_bench()[args.plant], args.samples, 1, PRESETS["published"])
+    designs = len(config.designs)
+    blocks = n_blocks(config.samples)
+    t_pipe = _median_time(lambda: run_shard(config, 0, blocks), args.repeats)
+
+    eig_n = min(args.eig_subset, args.samples)
+    polys = _subset_polynomials(config, eig_n)
+    t_eig = _median_time(lambda: eigen_stable(polys), max(1, args.repeats // 2)) * (
+        args.samples / eig_n
+    )
+    agree = bool(np.array_equal(routh_hurwitz(polys), eigen_stable(polys)))
+
+    roots_n = min(args.roots_subset, eig_n)
+    sub = polys.reshape(designs, eig_n, -1)[:, :roots_n].reshape(-1, polys.shape[-1])
+    t_roots = _median_time(lambda: _roots_loop(sub), 1) * (args.samples / roots_n)
+
+    mem = _peak_memory(args.memory_samples, args.plant)
+    report = {
+        "samples": args.samples,
+        "designs": designs,
+        "plant": args.plant,
+        "pipeline_s": t_pipe,
+        "eig_batched_s_scaled": t_eig,
+        "roots_loop_s_scaled": t_roots,
+        "speedup_vs_eig": t_eig / t_pipe,
+        "speedup_vs_roots": t_roots / t_pipe,
+        "ns_per_polynomial": t_pipe / (args.samples * designs) * 1e9,
+        "routh_equals_eig_on_subset": agree,
+        "memory_design_samples": args.memory_samples,
+        "memory_design_s": mem["seconds"],
+        "memory_peak_rss_mb": mem["maxrss_kb"] / 1024,
+        "memory_import_rss_mb": mem["baseline_rss_kb"] / 1024,
+        "self_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+    }
+    if args.json:
+        print(json.dumps(report))
+        return 0
+    print(
+        f"sampling pipeline, {args.samples:.0e} samples x {designs} designs, plant "
+        f"{args.plant}, one core (median of {args.repeats})"
+    )
+    print(
+        f"  pidpole (Routh)          {t_pipe:8.3f} s   "
+        f"({report['ns_per_polynomial']:.1f} ns per polynomial)"
+    )
+    print(f"  batched eigvals (scaled) {t_eig:8.3f} s   ratio {report['speedup_vs_eig']:7.1f}x")
+    print(f"  numpy.roots loop (scaled){t_roots:8.1f} s   ratio {report['speedup_vs_roots']:7.0f}x")
+    print(f"  Routh == eig on the {eig_n * designs} subset polynomials: {agree}")
+    print(
+        f"design of {args.memory_samples:.0e} samples: {mem['seconds']:.1f} s, peak RSS "
+        f"{report['memory_peak_rss_mb']:.0f} MB (of which {report['memory_import_rss_mb']:.0f}"
+        " MB is the interpreter with numpy/scikit-learn loaded)"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
