@@ -4,8 +4,10 @@ Pure numerics (no web, queue or database imports). See shared/spec/method.md for
 """
 
 from .centroid import robust_centroid
+from .delay import exact_margins, exact_stable
 from .gains import POLE_TYPES, desired_polynomial, gains, kp_expressions
 from .loop import LoopPolynomial, loop_polynomial
+from .measures import MEASURE_KEYS, Evaluation, evaluate
 from .pade import pade_coefficients, pade_polynomials
 from .pipeline import DesignConfig, DesignResult, ShardResult, design, reduce_shards, run_shard
 from .plant import SOPTD, test_bench
@@ -16,17 +18,22 @@ __version__ = "0.1.0"
 
 __all__ = [
     "BLOCK_SIZE",
+    "MEASURE_KEYS",
     "POLE_TYPES",
     "PRESETS",
     "SOPTD",
     "DesignConfig",
     "DesignResult",
     "DesignSpace",
+    "Evaluation",
     "LoopPolynomial",
     "ShardResult",
     "design",
     "desired_polynomial",
     "eigen_stable",
+    "evaluate",
+    "exact_margins",
+    "exact_stable",
     "gains",
     "kp_expressions",
     "loop_polynomial",

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .centroid import robust_centroid
+from .delay import exact_stable_params
 from .gains import (
     FORMULAS,
     POLE_TYPES,
@@ -44,6 +45,8 @@ _CHUNK = 16384
 #: Kp expressions the paper compares (``lsq`` is opt-in).
 DEFAULT_KP_FROM = ("s1", "s2", "s3", "s4")
 POINT_COLUMNS = ("m", "zeta_cl", "omega_cl", "Kp", "Ki", "Kd")
+#: "pade": Routh on the Padé loop polynomial; "exact": the loop with e^{-Ls} (pidpole_core.delay)
+STABILITY_MODES = ("pade", "exact")
 
 
 @dataclass(frozen=True)
@@ -60,6 +63,7 @@ class DesignConfig:
     pade_order: int = 3
     eval_pade_order: int | None = None
     random_state: int = 0
+    stability: str = "pade"
 
     def __post_init__(self) -> None:
         if not isinstance(self.plant, SOPTD):
@@ -93,6 +97,10 @@ class DesignConfig:
             )
         if self.formulas == "printed" and self.pade_order != 3:
             raise ValueError("formulas='printed' exists only for the paper's design order 3")
+        if self.stability not in STABILITY_MODES:
+            raise ValueError(
+                f"stability must be one of {', '.join(STABILITY_MODES)}; got {self.stability!r}"
+            )
 
     @property
     def stability_order(self) -> int:
@@ -111,6 +119,7 @@ class DesignConfig:
             "pade_order": self.pade_order,
             "stability_pade_order": self.stability_order,
             "formulas": self.formulas,
+            "stability": self.stability,
             "pole_types": list(self.pole_types),
             "kp_from": list(self.kp_from),
         }
@@ -187,6 +196,13 @@ def _stable_chunk(
 ) -> dict[tuple[str, str], np.ndarray]:
     """Stability of every design on one chunk of samples (the hot path)."""
     out = {}
+    if config.stability == "exact":
+        g = config.plant
+        for pt in config.pole_types:
+            kps, Ki, Kd = _design_gains(config, loop, pt, specs, config.kp_from)
+            for kf, Kp in kps.items():
+                out[pt, kf] = exact_stable_params(g.K, g.L, g.omega, g.zeta, Kp, Ki, Kd)
+        return out
     n = check.degree
     live = [j for j in range(n + 1) if check.Bp[j] != 0.0]
     for pt in config.pole_types:
@@ -346,6 +362,7 @@ def design(
     eval_pade_order: int | None = None,
     shards: int = 1,
     random_state: int = 0,
+    stability: str = "pade",
     progress: Callable[[int, int], None] | None = None,
 ) -> DesignResult:
     """Robust PID design for ``plant`` by Monte Carlo dominant pole placement.
@@ -369,6 +386,9 @@ def design(
         Evaluate the blocks in this many parts one after another; never changes the result.
     random_state : int
         Seed of the clustering (k-means restarts, silhouette subsample).
+    stability : {"pade", "exact"}
+        Count a sample as stable by Routh on the Padé loop (default, the paper's convention) or
+        with the exact delay (argument principle, :func:`pidpole_core.delay.exact_stable`).
     progress : callable, optional
         ``progress(blocks_done, blocks_total)`` after each block.
 
@@ -401,6 +421,7 @@ def design(
         pade_order=pade_order,
         eval_pade_order=eval_pade_order,
         random_state=random_state,
+        stability=stability,
     )
     total = n_blocks(config.samples)
     done = 0

@@ -1,0 +1,277 @@
+"""Performance measures of one PID controller on an SOPTD plant (method.md §10).
+
+With the Padé model ``e^{-Ls} ~ Np/Dp`` of order ``r`` and ``Delta = s P Dp + K Nc Np``:
+
+    S  = s P Dp / Delta        T  = K Nc Np / Delta
+    Sd = K s Np / Delta        Su = Nc P Dp / Delta
+
+(descending coefficient arrays throughout this module). H2 norms come from Lyapunov
+equations, H-infinity norms from the Boyd–Balakrishnan iteration, margins from polynomial
+roots over all crossovers, time-domain measures from exact state propagation on a grid.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import linalg
+from scipy.integrate import simpson
+from scipy.optimize import minimize_scalar
+
+from .delay import exact_margins
+from .lti import SS, h2_norm, hinf_norm, impulse_on_grid, realise
+from .pade import pade_polynomials
+from .plant import SOPTD
+from .stability import routh_hurwitz
+
+__all__ = ["MEASURE_KEYS", "Evaluation", "evaluate", "loop_polynomials"]
+
+#: The eleven measures of the paper's tables, in its order.
+PAPER_MEASURES = ("J2d", "Jinfd", "J2u", "Jinfu", "J2n", "Jinfn", "J2e", "Jinfe", "Gm", "Pm", "wgc")
+MEASURE_KEYS = (
+    *PAPER_MEASURES,
+    "Ms",
+    "Mt",
+    "u_kick",
+    "IAE_sp",
+    "ISE_sp",
+    "ITAE_sp",
+    "IAE_ld",
+    "ISE_ld",
+    "ITAE_ld",
+)
+_NORM_KEYS = tuple(k for k in MEASURE_KEYS if k not in ("Gm", "Pm", "wgc", "u_kick"))
+
+
+@dataclass(frozen=True)
+class LoopPolys:
+    """Descending polynomials of the Padé loop: ``L = num / den``, ``Delta = den + num``."""
+
+    K: float
+    P: np.ndarray
+    Np: np.ndarray
+    Dp: np.ndarray
+    Nc: np.ndarray
+
+    @property
+    def num(self) -> np.ndarray:
+        return self.K * np.polymul(self.Nc, self.Np)
+
+    @property
+    def den(self) -> np.ndarray:
+        return np.polymul([1.0, 0.0], np.polymul(self.P, self.Dp))
+
+    @property
+    def delta(self) -> np.ndarray:
+        return np.polyadd(self.den, self.num)
+
+
+def loop_polynomials(plant: SOPTD, gains, pade_order: int = 3) -> LoopPolys:
+    Kp, Ki, Kd = (float(g) for g in gains)
+    num, den = pade_polynomials(plant.L, pade_order)
+    w = plant.omega
+    return LoopPolys(
+        K=plant.K,
+        P=np.array([1.0, 2.0 * plant.zeta * w, w * w]),
+        Np=num[::-1].copy(),
+        Dp=den[::-1].copy(),
+        Nc=np.array([Kd, Kp, Ki]),
+    )
+
+
+def _wrap_degrees(x: float) -> float:
+    x = (x + 180.0) % 360.0 - 180.0
+    return 180.0 if x == -180.0 else x
+
+
+def _jw_poly(p: np.ndarray) -> np.ndarray:
+    """Coefficients (descending in w) of ``p(jw)`` as complex numbers."""
+    n = p.size - 1
+    return p * (1j) ** np.arange(n, -1, -1)
+
+
+def _positive_real_roots(poly: np.ndarray, refine) -> np.ndarray:
+    roots = np.roots(np.trim_zeros(poly, "f")) if np.any(poly) else np.array([])
+    scale = np.maximum(1.0, np.abs(roots))
+    real = roots[(np.abs(roots.imag) <= 1e-6 * scale) & (roots.real > 0)].real
+    return np.array([refine(w) for w in real])
+
+
+def _newton(poly: np.ndarray):
+    dpoly = np.polyder(poly)
+
+    def refine(w: float) -> float:
+        for _ in range(4):
+            d = np.polyval(dpoly, w)
+            if d == 0:
+                break
+            step = np.polyval(poly, w) / d
+            w = w - step
+            if abs(step) <= 1e-15 * abs(w):
+                break
+        return float(w)
+
+    return refine
+
+
+def _margins(loop: LoopPolys) -> tuple[float, float, float]:
+    """Gm (ratio, smallest over phase crossovers), Pm (deg) and wgc of the crossover with the
+    smallest |Pm|, for the rational loop ``num/den``."""
+    N, D = _jw_poly(loop.num), _jw_poly(loop.den)
+    cross = np.polymul(N, np.conj(D))  # L(jw) |D|^2 as a polynomial in w
+    im = np.real_if_close(cross.imag)
+    mag = np.real(np.polysub(np.polymul(N, np.conj(N)), np.polymul(D, np.conj(D))))
+
+    def L_at(w):
+        s = 1j * w
+        return np.polyval(loop.num, s) / np.polyval(loop.den, s)
+
+    gm = math.inf
+    for w in _positive_real_roots(np.asarray(im, dtype=float), _newton(np.asarray(im, float))):
+        value = L_at(w)
+        if value.real < 0 and abs(value) > 0:
+            gm = min(gm, 1.0 / abs(value))
+    pm, wgc = math.inf, math.nan
+    for w in _positive_real_roots(mag, _newton(mag)):
+        margin = _wrap_degrees(math.degrees(np.angle(L_at(w))) + 180.0)
+        if abs(margin) < abs(pm):
+            pm, wgc = margin, float(w)
+    return gm, pm, wgc
+
+
+def _horizon(delta: np.ndarray) -> float:
+    """Time after which every mode has decayed by e^-40 (for the integrals and the sup)."""
+    sigma = np.min(np.abs(np.roots(delta).real))
+    return 40.0 / max(sigma, 1e-9)
+
+
+def _time_integrals(sys: SS, t_end: float, steps: int = 20000) -> tuple[float, float, float]:
+    t, e = impulse_on_grid(sys, t_end, steps)
+    a = np.abs(e)
+    return float(simpson(a, x=t)), float(simpson(e * e, x=t)), float(simpson(t * a, x=t))
+
+
+def _sup_abs(sys: SS, t_end: float, steps: int = 20000) -> float:
+    """``sup_t |C e^{At} B|`` on a grid, polished around the largest sample."""
+    t, y = impulse_on_grid(sys, t_end, steps)
+    k = int(np.argmax(np.abs(y)))
+    best = float(abs(y[k]))
+    a, b = t[max(k - 1, 0)], t[min(k + 1, len(t) - 1)]
+    if b > a:
+
+        def neg(x):
+            return -abs(float((sys.C @ linalg.expm(sys.A * x) @ sys.B)[0, 0]))
+
+        res = minimize_scalar(neg, bounds=(a, b), method="bounded", options={"xatol": 1e-12})
+        best = max(best, -float(res.fun))
+    return best
+
+
+@dataclass
+class Evaluation:
+    """Measures of one controller; ``to_dict()`` is the documented JSON object."""
+
+    plant: SOPTD
+    gains: tuple[float, float, float]
+    pade_order: int
+    stable: bool
+    measures: dict[str, float]
+    exact: dict[str, float] | None = None
+    poles: np.ndarray = field(default=None, repr=False)
+
+    def __getitem__(self, key: str) -> float:
+        return self.measures[key]
+
+    def to_dict(self) -> dict:
+        doc = {
+            "plant": self.plant.to_dict(),
+            "gains": dict(zip(("Kp", "Ki", "Kd"), self.gains, strict=True)),
+            "pade_order": self.pade_order,
+            "stable": self.stable,
+        }
+        doc.update(self.measures)
+        if self.exact is not None:
+            doc["exact"] = dict(self.exact)
+        return doc
+
+
+def evaluate(plant: SOPTD, gains, pade_order: int = 3, exact: bool = True) -> Evaluation:
+    """Every measure of method.md §10 for the PID ``gains = (Kp, Ki, Kd)`` on ``plant``.
+
+    Parameters
+    ----------
+    plant : SOPTD
+    gains : (float, float, float)
+        Parallel PID gains ``Kp, Ki, Kd`` (no derivative filter).
+    pade_order : int
+        Order of the Padé delay model used for the norms, margins and time responses
+        (3 is the paper's convention).
+    exact : bool
+        Also compute the ``exact`` block: stability, Gm, Pm, wgc, Ms, Mt with ``e^{-Ls}``.
+
+    Returns
+    -------
+    Evaluation
+        Unstable (Padé) loops have ``stable=False`` and infinite norms; margins are still given.
+
+    Notes
+    -----
+    ``Jinfu`` and ``J2u`` concern ``u(t)`` for a unit set-point step without its Dirac part
+    ``Kd delta(t)`` (reported as ``u_kick = Kd``). ``J2u`` is the L2 norm of ``u - u(inf)``
+    with ``u(inf) = 1/G(0)``: the plain L2 norm diverges, and the paper's column depends on an
+    unstated simulation horizon (it is not reproducible).
+
+    Examples
+    --------
+    >>> from pidpole_core import test_bench
+    >>> ev = evaluate(test_bench()["G5"], (0.5, 0.3, 0.2))
+    >>> ev.stable, round(ev["Gm"], 3), round(ev["Mt"], 6)
+    (True, 5.723, 1.0)
+    """
+    if not isinstance(plant, SOPTD):
+        raise TypeError("plant must be an SOPTD")
+    if plant.L <= 0:
+        raise ValueError("evaluation with a Padé model needs a dead time L > 0")
+    try:
+        Kp, Ki, Kd = (float(g) for g in gains)
+    except (TypeError, ValueError):
+        raise ValueError("gains must be three numbers (Kp, Ki, Kd)") from None
+    if not all(math.isfinite(g) for g in (Kp, Ki, Kd)):
+        raise ValueError("gains must be finite")
+    if isinstance(pade_order, bool) or int(pade_order) != pade_order or pade_order < 1:
+        raise ValueError("pade_order must be an integer >= 1")
+    pade_order = int(pade_order)
+    loop = loop_polynomials(plant, (Kp, Ki, Kd), pade_order)
+    delta = loop.delta
+    stable = bool(routh_hurwitz(delta, ascending=False)) and Ki * plant.K != 0
+    gm, pm, wgc = _margins(loop)
+    m: dict[str, float] = dict.fromkeys(MEASURE_KEYS, math.inf)
+    m.update({"Gm": gm, "Pm": pm, "wgc": wgc, "u_kick": Kd})
+    if stable:
+        K, P, Np, Dp, Nc = loop.K, loop.P, loop.Np, loop.Dp, loop.Nc
+        PDp = np.polymul(P, Dp)
+        e_sp = realise(PDp, delta)  # S/s: set-point error
+        y_ld = realise(K * Np, delta)  # Sd/s: output after a unit load step
+        t_noise = realise(loop.num, delta)  # T
+        sens = realise(np.polymul([1.0, 0.0], PDp), delta)  # S
+        m["J2e"], m["Jinfe"] = h2_norm(e_sp), hinf_norm(e_sp)[0]
+        m["J2d"], m["Jinfd"] = h2_norm(y_ld), hinf_norm(y_ld)[0]
+        m["J2n"], m["Jinfn"] = h2_norm(t_noise), hinf_norm(t_noise)[0]
+        m["Mt"] = m["Jinfn"]
+        m["Ms"] = hinf_norm(sens)[0]
+        # control signal for a unit set-point step: Su/s = Kd + F(s), F strictly proper
+        s_delta = np.polymul([1.0, 0.0], delta)
+        f_num = np.polysub(np.polymul(Nc, PDp), Kd * s_delta)
+        u_inf = 1.0 / plant.dc_gain
+        h_num = np.polysub(f_num, u_inf * delta)  # (F - u_inf/s) * s Delta: divisible by s
+        h_num = np.polydiv(h_num, [1.0, 0.0])[0]
+        t_end = _horizon(delta)
+        m["J2u"] = h2_norm(realise(h_num, delta))
+        m["Jinfu"] = _sup_abs(realise(f_num, s_delta), t_end)
+        m["IAE_sp"], m["ISE_sp"], m["ITAE_sp"] = _time_integrals(e_sp, t_end)
+        m["IAE_ld"], m["ISE_ld"], m["ITAE_ld"] = _time_integrals(y_ld, t_end)
+    ex = exact_margins(plant, (Kp, Ki, Kd)) if exact else None
+    m = {k: float(v) for k, v in m.items()}
+    return Evaluation(plant, (Kp, Ki, Kd), pade_order, stable, m, ex, np.roots(delta))
