@@ -93,7 +93,13 @@ def _jw_poly(p: np.ndarray) -> np.ndarray:
 
 
 def _positive_real_roots(poly: np.ndarray, refine) -> np.ndarray:
-    roots = np.roots(np.trim_zeros(poly, "f")) if np.any(poly) else np.array([])
+    # leading coefficients ~eps of the largest (e.g. from Kd ~ 0) only add roots near infinity,
+    # where |L| ~ 0: they cannot set a margin, and np.roots would return inf for them
+    big = np.max(np.abs(poly)) if poly.size else 0.0
+    if big == 0 or not np.isfinite(big):
+        return np.array([])
+    keep = np.flatnonzero(np.abs(poly) > 1e-14 * big)
+    roots = np.roots(poly[keep[0] :])
     scale = np.maximum(1.0, np.abs(roots))
     real = roots[(np.abs(roots.imag) <= 1e-6 * scale) & (roots.real > 0)].real
     return np.array([refine(w) for w in real])
