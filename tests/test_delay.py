@@ -122,7 +122,7 @@ def test_exact_margins_against_pade_12_and_a_dense_grid(name):
     num, den = control.pade(g.L, 12)
     G = control.tf([g.K], [1, 2 * g.zeta / g.T, 1 / g.T**2]) * control.tf(num, den)
     C = control.tf([Kd, Kp, Ki], [1, 0])
-    gm, pm, _, wpc, wgc, _ = control.stability_margins(C * G, returnall=True)
+    _, pm, _, _, wgc, _ = control.stability_margins(C * G, returnall=True)
     # gain crossovers do not depend on the delay model (|Padé| = 1): same frequencies
     k = int(np.argmin(np.abs(pm)))
     assert ex["wgc"] == pytest.approx(wgc[k], rel=1e-6)
