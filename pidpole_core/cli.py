@@ -12,10 +12,14 @@ import math
 import sys
 from collections.abc import Sequence
 
+from .baselines import baseline_gains
 from .gains import FORMULAS, POLE_TYPES
-from .pipeline import DEFAULT_KP_FROM, DesignResult, design
+from .measures import MEASURE_KEYS, evaluate
+from .pipeline import DEFAULT_KP_FROM, STABILITY_MODES, DesignResult, design
 from .plant import SOPTD, test_bench
+from .robustness import ISO_MEASURES, iso_performance, max_allowable_perturbation
 from .sampling import PRESETS, DesignSpace
+from .serialize import jsonable
 
 __all__ = ["main"]
 
@@ -75,6 +79,102 @@ def _range(name: str):
     return check
 
 
+def _add_design_arguments(d: argparse.ArgumentParser) -> None:
+    g = d.add_argument_group("design")
+    g.add_argument("--samples", type=int, default=100_000, help="Monte Carlo samples (100000)")
+    g.add_argument("--seed", type=int, default=0, help="random seed (0)")
+    g.add_argument(
+        "--preset",
+        choices=sorted(PRESETS),
+        default="stated",
+        help="design box: stated (m,zc,wc in [1,10]x[1,5]x[1,10]) or published "
+        "(lower bounds 0); default stated",
+    )
+    for name, dest in (("m", "m"), ("zeta-cl", "zeta_cl"), ("omega-cl", "omega_cl")):
+        g.add_argument(
+            f"--{name}",
+            dest=dest,
+            nargs=2,
+            type=float,
+            metavar=("LO", "HI"),
+            help=f"override the preset's {dest} range",
+        )
+    g.add_argument(
+        "--pole-types",
+        type=_csv,
+        default=list(POLE_TYPES),
+        help="comma-separated subset of complex,real,mixed",
+    )
+    g.add_argument(
+        "--kp-from",
+        type=_csv,
+        default=list(DEFAULT_KP_FROM),
+        help="comma-separated Kp expressions among s1..s(r+1),lsq (s1,s2,s3,s4)",
+    )
+    g.add_argument(
+        "--formulas",
+        choices=FORMULAS,
+        default="derived",
+        help="derived (default) or the paper's printed closed forms",
+    )
+    g.add_argument("--pade-order", type=int, default=3, help="design Padé order r (3)")
+    g.add_argument(
+        "--stability",
+        choices=STABILITY_MODES,
+        default="pade",
+        help="count stable samples with the Padé loop (default) or the exact delay",
+    )
+    g.add_argument(
+        "--stability-pade-order",
+        type=int,
+        default=None,
+        help="Padé order of the stability test (default: the design order)",
+    )
+    g.add_argument(
+        "--shards",
+        type=int,
+        default=1,
+        help="split sampling into N parts run in turn (the result does not change)",
+    )
+    g.add_argument("--random-state", type=int, default=0, help="seed of the clustering (0)")
+
+
+def _add_output_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--json", action="store_true", help="print the result as one JSON document")
+    p.add_argument("--no-progress", action="store_true", help="never show a progress bar")
+
+
+def _add_gains_argument(p: argparse.ArgumentParser, required: bool) -> None:
+    p.add_argument(
+        "--gains",
+        nargs=3,
+        type=float,
+        metavar=("KP", "KI", "KD"),
+        required=required,
+        help="parallel PID gains Kp Ki Kd",
+    )
+
+
+def _gains_from_args(args: argparse.Namespace) -> tuple[float, float, float]:
+    if args.gains is None:
+        raise UsageError("--gains KP KI KD is required here")
+    if not all(math.isfinite(g) for g in args.gains):
+        raise UsageError("--gains must be finite numbers")
+    return tuple(args.gains)
+
+
+def _progress_bar(args: argparse.Namespace, desc: str, unit: str):
+    if getattr(args, "no_progress", False):
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=None, unit=unit, file=sys.stderr, disable=None, leave=False, desc=desc)
+
+
+def _print_json(doc) -> None:
+    print(json.dumps(jsonable(doc), allow_nan=False))
+
+
 def _build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="pidpole",
@@ -90,59 +190,69 @@ def _build_parser() -> argparse.ArgumentParser:
         "centroid per pole type.",
     )
     _add_plant_arguments(d)
-    d.add_argument("--samples", type=int, default=100_000, help="Monte Carlo samples (100000)")
-    d.add_argument("--seed", type=int, default=0, help="random seed (0)")
-    d.add_argument(
-        "--preset",
-        choices=sorted(PRESETS),
-        default="stated",
-        help="design box: stated (m,zc,wc in [1,10]x[1,5]x[1,10]) or published "
-        "(lower bounds 0); default stated",
-    )
-    for name, dest in (("m", "m"), ("zeta-cl", "zeta_cl"), ("omega-cl", "omega_cl")):
-        d.add_argument(
-            f"--{name}",
-            dest=dest,
-            nargs=2,
-            type=float,
-            metavar=("LO", "HI"),
-            help=f"override the preset's {dest} range",
-        )
-    d.add_argument(
-        "--pole-types",
-        type=_csv,
-        default=list(POLE_TYPES),
-        help="comma-separated subset of complex,real,mixed",
-    )
-    d.add_argument(
-        "--kp-from",
-        type=_csv,
-        default=list(DEFAULT_KP_FROM),
-        help="comma-separated Kp expressions among s1..s(r+1),lsq (s1,s2,s3,s4)",
-    )
-    d.add_argument(
-        "--formulas",
-        choices=FORMULAS,
-        default="derived",
-        help="derived (default) or the paper's printed closed forms",
-    )
-    d.add_argument("--pade-order", type=int, default=3, help="design Padé order r (3)")
-    d.add_argument(
-        "--stability-pade-order",
-        type=int,
-        default=None,
-        help="Padé order of the stability test (default: the design order)",
-    )
-    d.add_argument(
-        "--shards",
-        type=int,
-        default=1,
-        help="split sampling into N parts run in turn (the result does not change)",
-    )
-    d.add_argument("--random-state", type=int, default=0, help="seed of the clustering (0)")
-    d.add_argument("--json", action="store_true", help="print the result as one JSON document")
-    d.add_argument("--no-progress", action="store_true", help="never show a progress bar")
+    _add_design_arguments(d)
+    _add_output_arguments(d)
     d.set_defaults(func=_cmd_design)
+
+    m = sub.add_parser(
+        "metrics",
+        help="performance measures of given PID gains",
+        description="Every measure of one controller (Padé loop and exact delay).",
+    )
+    _add_plant_arguments(m)
+    _add_gains_argument(m, required=True)
+    m.add_argument("--pade-order", type=int, default=3, help="Padé order of the measures (3)")
+    _add_output_arguments(m)
+    m.set_defaults(func=_cmd_metrics)
+
+    r = sub.add_parser(
+        "robustness",
+        help="maximum allowable plant perturbation of given gains",
+        description="Perturb L, T and zeta together by +-d (5 %% steps), "
+        "N seeded plants per level; optionally iso-performance grids.",
+    )
+    _add_plant_arguments(r)
+    _add_gains_argument(r, required=True)
+    r.add_argument("--plants", type=int, default=1000, help="perturbed plants per level (1000)")
+    r.add_argument("--seed", type=int, default=0, help="seed of the perturbations (0)")
+    r.add_argument("--pade-order", type=int, default=3, help="Padé order of the test (3)")
+    r.add_argument("--iso", action="store_true", help="also compute iso-performance grids")
+    r.add_argument("--d", type=float, default=0.5, help="iso grid half-width as a fraction (0.5)")
+    r.add_argument("--grid", type=int, default=11, help="iso grid points per axis (11)")
+    _add_output_arguments(r)
+    r.set_defaults(func=_cmd_robustness)
+
+    c = sub.add_parser(
+        "compare",
+        help="robust design beside SIMC, AMIGO and IMC",
+        description="Design the robust controllers, tune the classical rules, "
+        "evaluate all with the same measures and perturbation scan.",
+    )
+    _add_plant_arguments(c)
+    _add_design_arguments(c)
+    _add_output_arguments(c)
+    c.set_defaults(func=_cmd_compare)
+
+    pl = sub.add_parser(
+        "plot",
+        help="figures: responses, pole-zero, region, contours",
+        description="Write a figure (PNG or SVG by the file extension).",
+    )
+    pl.add_argument("kind", choices=("responses", "pole-zero", "region", "contours"))
+    _add_plant_arguments(pl)
+    _add_gains_argument(pl, required=False)
+    _add_design_arguments(pl)
+    pl.add_argument("--pole-type", default="real", help="pole type for region (real)")
+    pl.add_argument("--baselines", action="store_true", help="responses: add SIMC, AMIGO and IMC")
+    pl.add_argument(
+        "--model", default="exact", help="responses: 'exact' delay or a Padé order (exact)"
+    )
+    pl.add_argument("--measure", default="Ms", help="contours: the measure to draw (Ms)")
+    pl.add_argument("--d", type=float, default=0.5, help="contours: half-width (0.5)")
+    pl.add_argument("--grid", type=int, default=11, help="contours: points per axis (11)")
+    pl.add_argument("--out", required=True, help="output file, .png or .svg")
+    pl.add_argument("--no-progress", action="store_true", help="never show a progress bar")
+    pl.set_defaults(func=_cmd_plot)
     return parser
 
 
@@ -182,15 +292,14 @@ def _format_table(result: DesignResult) -> str:
     return "\n".join(lines)
 
 
-def _cmd_design(args: argparse.Namespace) -> int:
-    plant = _plant_from_args(args)
+def _space_from_args(args: argparse.Namespace) -> DesignSpace:
     if args.samples < 1:
         raise UsageError(f"--samples must be >= 1, got {args.samples}")
     if args.shards < 1:
         raise UsageError(f"--shards must be >= 1, got {args.shards}")
     base = PRESETS[args.preset]
     try:
-        space = DesignSpace(
+        return DesignSpace(
             m=_range("m")(args.m) if args.m else base.m,
             zeta_cl=_range("zeta-cl")(args.zeta_cl) if args.zeta_cl else base.zeta_cl,
             omega_cl=_range("omega-cl")(args.omega_cl) if args.omega_cl else base.omega_cl,
@@ -198,13 +307,10 @@ def _cmd_design(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise UsageError(str(exc)) from None
 
-    bar = None
-    if not args.no_progress:
-        from tqdm import tqdm
 
-        bar = tqdm(
-            total=None, unit="block", file=sys.stderr, disable=None, leave=False, desc="sampling"
-        )
+def _run_design(args: argparse.Namespace, plant: SOPTD) -> DesignResult:
+    space = _space_from_args(args)
+    bar = _progress_bar(args, "sampling", "block")
 
     def progress(done: int, total: int) -> None:
         if bar is not None:
@@ -212,7 +318,7 @@ def _cmd_design(args: argparse.Namespace) -> int:
             bar.update(done - bar.n)
 
     try:
-        result = design(
+        return design(
             plant,
             args.samples,
             args.seed,
@@ -224,6 +330,7 @@ def _cmd_design(args: argparse.Namespace) -> int:
             eval_pade_order=args.stability_pade_order,
             shards=args.shards,
             random_state=args.random_state,
+            stability=args.stability,
             progress=progress,
         )
     except ValueError as exc:
@@ -231,11 +338,177 @@ def _cmd_design(args: argparse.Namespace) -> int:
     finally:
         if bar is not None:
             bar.close()
+
+
+def _cmd_design(args: argparse.Namespace) -> int:
+    result = _run_design(args, _plant_from_args(args))
     if args.json:
-        print(json.dumps(result.to_dict(), allow_nan=True))
+        _print_json(result.to_dict())
     else:
         print(_format_table(result))
     return 0
+
+
+def _fmt(value) -> str:
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    return str(value)
+
+
+def _cmd_metrics(args: argparse.Namespace) -> int:
+    plant, gains = _plant_from_args(args), _gains_from_args(args)
+    try:
+        ev = evaluate(plant, gains, pade_order=args.pade_order)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    doc = ev.to_dict()
+    if args.json:
+        _print_json(doc)
+        return 0
+    print(f"plant   {plant}")
+    print(f"gains   Kp {gains[0]:.6g}  Ki {gains[1]:.6g}  Kd {gains[2]:.6g}")
+    print(
+        f"Padé-{ev.pade_order} loop stable: {_fmt(ev.stable)};  exact-delay loop stable: "
+        f"{_fmt(ev.exact['stable'])}"
+    )
+    print(f"  {'measure':<8} {'Padé-' + str(ev.pade_order):>12} {'exact':>12}")
+    for key in MEASURE_KEYS:
+        exact = ev.exact.get(key, "")
+        print(f"  {key:<8} {_fmt(ev[key]):>12} {_fmt(exact) if exact != '' else '':>12}")
+    return 0
+
+
+def _robustness_doc(plant: SOPTD, gains, args) -> dict:
+    try:
+        return max_allowable_perturbation(
+            plant, gains, n_plants=args.plants, seed=args.seed, pade_order=args.pade_order
+        )
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+
+
+def _cmd_robustness(args: argparse.Namespace) -> int:
+    plant, gains = _plant_from_args(args), _gains_from_args(args)
+    if args.plants < 1:
+        raise UsageError("--plants must be >= 1")
+    doc = _robustness_doc(plant, gains, args)
+    if args.iso:
+        if not 0 < args.d < 1 or args.grid < 2:
+            raise UsageError("--d must lie in (0, 1) and --grid be >= 2")
+        doc["iso"] = iso_performance(plant, gains, d=args.d, n=args.grid)
+    if args.json:
+        _print_json(doc)
+        return 0
+    print(f"plant   {plant}")
+    print(f"gains   Kp {gains[0]:.6g}  Ki {gains[1]:.6g}  Kd {gains[2]:.6g}")
+    print(f"maximum allowable perturbation of L, T, zeta ({args.plants} plants per level):")
+    print(
+        f"  Padé-{args.pade_order}: {100 * doc['pade']['max_allowable']:.0f} %   "
+        f"exact delay: {100 * doc['exact']['max_allowable']:.0f} %"
+    )
+    print("  level   stable (Padé)   stable (exact)")
+    for d, fp, fe in zip(
+        doc["levels"], doc["pade"]["stable_fraction"], doc["exact"]["stable_fraction"], strict=True
+    ):
+        print(f"  {100 * d:4.0f} %   {100 * fp:10.1f} %   {100 * fe:10.1f} %")
+    return 0
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    plant = _plant_from_args(args)
+    result = _run_design(args, plant)
+    controllers = {}
+    for pt in result.config.pole_types:
+        r = result.robust[pt]
+        if r is not None:
+            controllers[f"robust-{pt}"] = (r["Kp"], r["Ki"], r["Kd"])
+    controllers.update(baseline_gains(plant))
+    rows = {}
+    for name, gains in controllers.items():
+        ev = evaluate(plant, gains, pade_order=3)
+        robust = max_allowable_perturbation(plant, gains, n_plants=1000, seed=args.seed)
+        rows[name] = {
+            "gains": dict(zip(("Kp", "Ki", "Kd"), gains, strict=True)),
+            "measures": {"stable": ev.stable, **ev.measures, "exact": ev.exact},
+            "max_allowable_perturbation": {
+                "pade": robust["pade"]["max_allowable"],
+                "exact": robust["exact"]["max_allowable"],
+            },
+        }
+    doc = {"plant": plant.to_dict(), "design": result.to_dict(), "controllers": rows}
+    if args.json:
+        _print_json(doc)
+        return 0
+    keys = ("Ms", "Mt", "Gm", "Pm", "IAE_sp", "IAE_ld", "Jinfu", "u_kick")
+    print(f"plant   {plant}")
+    print(
+        f"  {'controller':<16}{'Kp':>9}{'Ki':>9}{'Kd':>9}"
+        + "".join(f"{k:>9}" for k in keys)
+        + f"{'dmax':>7}"
+    )
+    for name, row in rows.items():
+        g, m = row["gains"], row["measures"]
+        print(
+            f"  {name:<16}{g['Kp']:>9.4g}{g['Ki']:>9.4g}{g['Kd']:>9.4g}"
+            + "".join(f"{m[k]:>9.4g}" for k in keys)
+            + f"{100 * row['max_allowable_perturbation']['pade']:>6.0f}%"
+        )
+    print("  (Padé-3 measures; dmax: maximum allowable perturbation of L, T, zeta)")
+    return 0
+
+
+def _cmd_plot(args: argparse.Namespace) -> int:
+    from .figures import FORMATS, plot_contours, plot_pole_zero, plot_region, plot_responses, save
+
+    if not args.out.lower().endswith(FORMATS):
+        raise UsageError(f"--out must end in {' or '.join(FORMATS)}")
+    plant = _plant_from_args(args)
+    if args.kind == "region":
+        result = _run_design(args, plant)
+        if args.pole_type not in result.config.pole_types:
+            raise UsageError(f"--pole-type must be one of {', '.join(result.config.pole_types)}")
+        pts = result.stable_points(args.pole_type)
+        if len(pts) == 0:
+            raise UsageError(f"no stabilising sample for pole type {args.pole_type}")
+        title = (
+            f"{plant.name or 'plant'}: {args.pole_type} poles, "
+            f"{result.selected[args.pole_type]}, {len(pts)} stable of {args.samples}"
+        )
+        fig = plot_region(pts, result.robust[args.pole_type], title)
+    else:
+        gains = _gains_from_args(args)
+        if args.kind == "responses":
+            controllers = {"PID": gains}
+            if args.baselines:
+                controllers.update(baseline_gains(plant))
+            model = None if args.model == "exact" else _int_or_usage("--model", args.model)
+            fig = plot_responses(plant, controllers, pade_order=model)
+        elif args.kind == "pole-zero":
+            fig = plot_pole_zero(plant, gains)
+        else:
+            if args.measure not in ISO_MEASURES:
+                raise UsageError(f"--measure must be one of {', '.join(ISO_MEASURES)}")
+            if not 0 < args.d < 1 or args.grid < 2:
+                raise UsageError("--d must lie in (0, 1) and --grid be >= 2")
+            fig = plot_contours(iso_performance(plant, gains, d=args.d, n=args.grid), args.measure)
+    try:
+        path = save(fig, args.out)
+    except OSError as exc:
+        raise UsageError(f"cannot write {args.out}: {exc.strerror or exc}") from None
+    print(path)
+    return 0
+
+
+def _int_or_usage(name: str, value: str) -> int:
+    try:
+        out = int(value)
+    except ValueError:
+        raise UsageError(f"{name} must be 'exact' or a Padé order") from None
+    if out < 1:
+        raise UsageError(f"{name} must be 'exact' or a Padé order >= 1")
+    return out
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -27,6 +27,7 @@ from .gains import (
     kp_expressions,
 )
 from .loop import LoopPolynomial, loop_polynomial
+from .measures import evaluate
 from .plant import SOPTD
 from .sampling import PRESETS, DesignSpace, block_range, block_samples, n_blocks, split_blocks
 from .stability import _routh_columns
@@ -339,6 +340,9 @@ def reduce_shards(config: DesignConfig, shards: Sequence[ShardResult]) -> Design
         selected[pt] = best
         pts = stable_points(config, merged.masks[pt, best], pt, best)
         robust[pt] = robust_centroid(pts[:, 3:], random_state=config.random_state)
+        centre = (robust[pt]["Kp"], robust[pt]["Ki"], robust[pt]["Kd"])
+        ev = evaluate(config.plant, centre, pade_order=config.pade_order)
+        robust[pt]["measures"] = {"stable": ev.stable, **ev.measures, "exact": ev.exact}
     clustering = time.perf_counter() - t0
     timing = {
         "sampling_s": merged.seconds,

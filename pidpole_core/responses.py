@@ -1,0 +1,195 @@
+"""Time responses, Padé-order invariance and closed-loop pole-zero maps (method.md §11).
+
+Responses are for a unit set-point step and a unit load-disturbance step at the plant input
+(``y = G (u + d)``, the delay included in ``G``), with the exact delay or a Padé model.
+
+Exact delay: the plant ``K/(s^2 + 2 zeta w s + w^2)`` and the controller's integrator are
+integrated exactly over steps of ``h = L/M``; the delayed control signal enters as a
+first-order hold of its samples, set-point and disturbance as exact steps. The derivative
+kick ``Kd delta(t)`` of a set-point step reaches the plant at ``t = L`` as a jump ``K Kd`` of
+``dy/dt``; ``u(t)`` is reported without its Dirac part (as ``u_kick = Kd`` elsewhere).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import linalg
+
+from .lti import impulse_on_grid, realise
+from .measures import PAPER_MEASURES, evaluate, loop_polynomials
+from .plant import SOPTD
+
+__all__ = ["Responses", "default_horizon", "pade_invariance", "pole_zero_map", "responses"]
+
+
+@dataclass
+class Responses:
+    """``y`` and ``u`` on the time grid ``t`` for both experiments."""
+
+    t: np.ndarray
+    setpoint_y: np.ndarray
+    setpoint_u: np.ndarray
+    disturbance_y: np.ndarray
+    disturbance_u: np.ndarray
+    model: str  # "exact" or "pade-<r>"
+
+    def to_dict(self) -> dict:
+        return {
+            "model": self.model,
+            "t": self.t.tolist(),
+            "setpoint": {"y": self.setpoint_y.tolist(), "u": self.setpoint_u.tolist()},
+            "disturbance": {"y": self.disturbance_y.tolist(), "u": self.disturbance_u.tolist()},
+        }
+
+
+def default_horizon(plant: SOPTD, gains) -> float:
+    """Long enough for the slowest closed-loop mode (Padé-3) to decay by ~e^-8."""
+    delta = loop_polynomials(plant, gains, 3).delta
+    sigma = float(np.min(np.abs(np.roots(delta).real)))
+    scale = plant.L + plant.T
+    return float(np.clip(8.0 / max(sigma, 1e-12), 10.0 * scale, 2000.0 * scale))
+
+
+def _foh_matrices(A: np.ndarray, B: np.ndarray, h: float):
+    """Exact discretisation with first-order hold on the input (van Loan's block expm)."""
+    n, m = A.shape[0], B.shape[1]
+    M = np.zeros((n + 2 * m, n + 2 * m))
+    M[:n, :n] = A * h
+    M[:n, n : n + m] = B * h
+    M[n : n + m, n + m :] = np.eye(m)
+    E = linalg.expm(M)
+    phi = E[:n, :n]
+    gamma1 = E[:n, n : n + m]  # integral of e^{A s} B: zero-order part
+    gamma2 = E[:n, n + m :]  # weight of the input's slope over the step
+    return phi, gamma1, gamma2
+
+
+def _exact_responses(plant: SOPTD, gains, t_end: float, steps_per_delay: int):
+    Kp, Ki, Kd = gains
+    K, L, w, z = plant.K, plant.L, plant.omega, plant.zeta
+    M = int(steps_per_delay)
+    h = L / M
+    n_steps = math.ceil(t_end / h)
+    t = np.arange(n_steps + 1) * h
+    # state X = [y, dy/dt, integral of e]; inputs: v (delayed plant input), r, d_delayed
+    A = np.array([[0.0, 1.0, 0.0], [-w * w, -2.0 * z * w, 0.0], [-1.0, 0.0, 0.0]])
+    B = np.array([[0.0, 0.0], [K, 0.0], [0.0, 1.0]])  # columns: plant input, set-point
+    phi, g1, g2 = _foh_matrices(A, B, h)
+    out = {}
+    for case in ("setpoint", "disturbance"):
+        r = 1.0 if case == "setpoint" else 0.0
+        d = 0.0 if case == "setpoint" else 1.0
+        X = np.zeros(3)
+        y = np.empty(n_steps + 1)
+        u = np.empty(n_steps + 1)  # u(t_k+)
+        u_left = np.empty(n_steps + 1)  # u(t_k-): differs where the kick makes u jump
+        y[0], u[0] = 0.0, Kp * r  # u(0+): e(0+) = r, de/dt(0+) = 0 (after the kick)
+        u_left[0] = 0.0
+        for k in range(n_steps):
+            j = k - M  # the step [t_k, t_k+1] sees u over [t_j, t_j+1]
+            if j >= 0:
+                v0, v1 = u[j] + d, u_left[j + 1] + d
+            else:
+                v0 = v1 = 0.0
+            X = phi @ X + g1[:, 0] * v0 + g2[:, 0] * (v1 - v0) + g1[:, 1] * r
+            u_left[k + 1] = Kp * (r - X[0]) + Ki * X[2] - Kd * X[1]
+            if k + 1 == M and r:
+                X[1] += K * Kd * r  # the derivative kick, delayed
+            y[k + 1] = X[0]
+            u[k + 1] = Kp * (r - X[0]) + Ki * X[2] - Kd * X[1]
+        out[case] = (y, u)
+    return t, out
+
+
+def _pade_responses(plant: SOPTD, gains, t_end: float, order: int, steps: int):
+    Kd = gains[2]
+    loop = loop_polynomials(plant, gains, order)
+    delta = loop.delta
+    s_delta = np.polymul([1.0, 0.0], delta)
+    PDp = np.polymul(loop.P, loop.Dp)
+    KNp = loop.K * loop.Np
+    t_sp_y = realise(loop.num, s_delta)  # T/s
+    f_num = np.polysub(np.polymul(loop.Nc, PDp), Kd * s_delta)  # Su/s - Kd
+    t_sp_u = realise(f_num, s_delta)
+    t_d_y = realise(KNp, delta)  # Sd/s
+    t_d_u = realise(-loop.num, s_delta)  # -T/s
+    t, ysp = impulse_on_grid(t_sp_y, t_end, steps)
+    _, usp = impulse_on_grid(t_sp_u, t_end, steps)
+    _, yd = impulse_on_grid(t_d_y, t_end, steps)
+    _, ud = impulse_on_grid(t_d_u, t_end, steps)
+    return t, {"setpoint": (ysp, usp), "disturbance": (yd, ud)}
+
+
+def responses(
+    plant: SOPTD,
+    gains,
+    *,
+    pade_order: int | None = None,
+    t_end: float | None = None,
+    steps_per_delay: int = 200,
+) -> Responses:
+    """Set-point and load-disturbance step responses ``y(t)``, ``u(t)``.
+
+    Parameters
+    ----------
+    plant : SOPTD
+    gains : (Kp, Ki, Kd)
+    pade_order : int or None
+        ``None`` simulates the exact delay; an integer uses that Padé model.
+    t_end : float, optional
+        Horizon (default :func:`default_horizon`).
+    steps_per_delay : int
+        Time steps per dead time ``L`` (the grid is ``h = L / steps_per_delay``).
+
+    Examples
+    --------
+    >>> from pidpole_core import test_bench
+    >>> r = responses(test_bench()["G5"], (0.5, 0.3, 0.2), t_end=80.0)
+    >>> round(float(r.setpoint_y[-1]), 4), round(float(r.disturbance_y[-1]), 4)
+    (1.0, 0.0)
+    """
+    Kp, Ki, Kd = (float(g) for g in gains)
+    if not all(math.isfinite(g) for g in (Kp, Ki, Kd)):
+        raise ValueError("gains must be finite")
+    if plant.L <= 0:
+        raise ValueError("responses need a dead time L > 0")
+    horizon = float(t_end) if t_end is not None else default_horizon(plant, (Kp, Ki, Kd))
+    if not (horizon > 0 and math.isfinite(horizon)):
+        raise ValueError("t_end must be positive and finite")
+    if pade_order is None:
+        t, out = _exact_responses(plant, (Kp, Ki, Kd), horizon, steps_per_delay)
+        model = "exact"
+    else:
+        steps = math.ceil(horizon / plant.L * steps_per_delay)
+        t, out = _pade_responses(plant, (Kp, Ki, Kd), horizon, int(pade_order), steps)
+        model = f"pade-{int(pade_order)}"
+    return Responses(t, *out["setpoint"], *out["disturbance"], model=model)
+
+
+def pole_zero_map(plant: SOPTD, gains, orders=range(1, 11)) -> dict[int, dict]:
+    """Closed-loop poles (roots of Delta) and zeros of ``T`` for each Padé order."""
+    out = {}
+    for r in orders:
+        loop = loop_polynomials(plant, gains, int(r))
+        poles = np.roots(loop.delta)
+        zeros = np.roots(np.trim_zeros(loop.num, "f"))
+        out[int(r)] = {"poles": poles, "zeros": zeros}
+    return out
+
+
+def pade_invariance(plant: SOPTD, gains, orders=(3, 5, 7, 9), t_end: float | None = None) -> dict:
+    """The controller evaluated at several Padé orders: measures and responses per order,
+    and the exact-delay response for reference."""
+    gains = tuple(float(g) for g in gains)
+    horizon = t_end if t_end is not None else default_horizon(plant, gains)
+    measures = {}
+    resp = {}
+    for r in orders:
+        ev = evaluate(plant, gains, pade_order=int(r), exact=False)
+        measures[int(r)] = {"stable": ev.stable, **{k: ev[k] for k in PAPER_MEASURES}}
+        resp[int(r)] = responses(plant, gains, pade_order=int(r), t_end=horizon)
+    resp["exact"] = responses(plant, gains, t_end=horizon)
+    return {"orders": list(orders), "measures": measures, "responses": resp}

@@ -1,0 +1,40 @@
+"""Plain-JSON conversion of results: numpy types to Python, non-finite numbers to ``null``.
+
+JSON has no infinity: an infinite norm (unstable loop) or margin (no crossover) is written
+as ``null``; the accompanying ``stable`` flags say which.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+import numpy as np
+
+__all__ = ["jsonable"]
+
+
+def jsonable(obj):
+    """Recursively convert ``obj`` into JSON-serialisable Python objects.
+
+    Examples
+    --------
+    >>> jsonable({"a": np.float64(1.5), "b": float("inf"), "c": np.arange(2), "d": 1 + 2j})
+    {'a': 1.5, 'b': None, 'c': [0, 1], 'd': [1.0, 2.0]}
+    """
+    if isinstance(obj, Mapping):
+        return {str(k): jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return jsonable(obj.tolist())
+    if isinstance(obj, (bool, np.bool_)):
+        return bool(obj)
+    if isinstance(obj, (int, np.integer)):
+        return int(obj)
+    if isinstance(obj, (complex, np.complexfloating)):
+        return [jsonable(float(obj.real)), jsonable(float(obj.imag))]
+    if isinstance(obj, (float, np.floating)):
+        value = float(obj)
+        return value if math.isfinite(value) else None
+    return obj
