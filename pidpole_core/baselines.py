@@ -34,6 +34,9 @@ from .plant import SOPTD
 __all__ = ["BASELINES", "amigo", "baseline_gains", "foptd_model", "imc", "simc"]
 
 
+TWO_POINT_LEVELS = (1.0 - math.exp(-1.0 / 3.0), 1.0 - math.exp(-1.0))
+
+
 def _lags(plant: SOPTD) -> tuple[float, float]:
     """Real time constants ``tau1 >= tau2`` for ``zeta >= 1``."""
     root = math.sqrt(max(plant.zeta**2 - 1.0, 0.0))
@@ -88,10 +91,11 @@ def foptd_model(plant: SOPTD) -> tuple[float, float, float]:
     if plant.zeta >= 1.0:
         tau1, tau2 = _lags(plant)
         return k, tau1 + tau2 / 2.0, plant.L + tau2 / 2.0
-    # two-point fit: t(28.3 %) = Lf + Tf/3, t(63.2 %) = Lf + Tf; the first crossings
+    # two-point fit: a first-order lag reaches 1 - e^{-1/3} (28.3 %) at Lf + Tf/3 and
+    # 1 - e^{-1} (63.2 %) at Lf + Tf; match the plant's first crossings of those levels
     span = 20.0 * plant.T
-    t28 = brentq(lambda t: _step(plant, t) - 0.283, 1e-12, span)
-    t63 = brentq(lambda t: _step(plant, t) - 0.632, 1e-12, span)
+    t28 = brentq(lambda t: _step(plant, t) - TWO_POINT_LEVELS[0], 1e-12, span)
+    t63 = brentq(lambda t: _step(plant, t) - TWO_POINT_LEVELS[1], 1e-12, span)
     Tf = 1.5 * (t63 - t28)
     return k, Tf, plant.L + t63 - Tf
 

@@ -34,3 +34,32 @@ def test_sampling_benchmark_runs_at_small_size():
     assert report["routh_equals_eig_on_subset"] is True
     assert report["designs"] == 12
     assert report["pipeline_s"] > 0 and report["memory_peak_rss_mb"] > 0
+
+
+def test_evaluation_benchmark_runs_at_small_size():
+    bench = BENCH.parent / "bench_evaluation.py"
+    out = subprocess.run(
+        [
+            sys.executable,
+            str(bench),
+            "--repeats",
+            "1",
+            "--plants",
+            "50",
+            "--samples",
+            "5000",
+            "--roots-plants",
+            "5",
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert out.returncode == 0, out.stderr
+    report = json.loads(out.stdout)
+    assert report["evaluate_ms_median"] > 0 and set(report["exact_over_pade_count"]) == {
+        "G1",
+        "G5",
+        "G9",
+    }

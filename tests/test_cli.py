@@ -158,3 +158,144 @@ def test_help_lists_the_options():
         "--json",
     ):
         assert opt in out.stdout
+
+
+def test_metrics_json_has_every_measure_and_the_exact_block():
+    out = run("metrics", "--plant", "G1", "--gains", "1.2", "0.5", "4.5", "--json")
+    assert out.returncode == 0, out.stderr
+    doc = json.loads(out.stdout)
+    for key in (
+        "J2d",
+        "Jinfd",
+        "J2u",
+        "Jinfu",
+        "J2n",
+        "Jinfn",
+        "J2e",
+        "Jinfe",
+        "Gm",
+        "Pm",
+        "wgc",
+        "Ms",
+        "Mt",
+        "u_kick",
+        "IAE_sp",
+        "ISE_sp",
+        "ITAE_sp",
+        "IAE_ld",
+        "ISE_ld",
+        "ITAE_ld",
+        "stable",
+    ):
+        assert key in doc, key
+    assert set(doc["exact"]) == {"stable", "Gm", "Pm", "wgc", "Ms", "Mt"}
+    assert doc["exact"]["Gm"] == pytest.approx(3.141592653589793, rel=1e-9)  # SIMC: Gm = pi
+
+
+def test_metrics_of_an_unstable_loop_is_valid_json_with_nulls():
+    out = run("metrics", "--plant", "G8", "--gains", "5", "1", "2", "--json")
+    assert out.returncode == 0, out.stderr
+    doc = json.loads(out.stdout)  # strict JSON: no Infinity
+    assert doc["stable"] is False and doc["Ms"] is None and doc["exact"]["stable"] is False
+
+
+def test_design_json_gains_measures_per_robust_entry():
+    out = run(
+        "design",
+        "--plant",
+        "G5",
+        "--samples",
+        "20000",
+        "--preset",
+        "published",
+        "--stability",
+        "exact",
+        "--json",
+    )
+    doc = json.loads(out.stdout)
+    assert doc["stability"] == "exact"
+    measures = doc["robust"]["real"]["measures"]
+    assert {"stable", "Ms", "Gm", "exact"} <= set(measures)
+
+
+def test_robustness_and_compare_json():
+    out = run(
+        "robustness", "--plant", "G4", "--gains", "0.3", "0.3", "0.9", "--plants", "200", "--json"
+    )
+    doc = json.loads(out.stdout)
+    assert len(doc["levels"]) == 19 and 0 <= doc["pade"]["max_allowable"] <= 0.95
+    assert len(doc["exact"]["stable_fraction"]) == 19
+    out = run("compare", "--plant", "G4", "--samples", "20000", "--preset", "published", "--json")
+    assert out.returncode == 0, out.stderr
+    doc = json.loads(out.stdout)
+    assert {"SIMC", "AMIGO", "IMC", "robust-real"} <= set(doc["controllers"])
+    row = doc["controllers"]["SIMC"]
+    assert {"gains", "measures", "max_allowable_perturbation"} <= set(row)
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["responses", "--gains", "0.5", "0.3", "0.2", "--baselines"],
+        ["pole-zero", "--gains", "0.5", "0.3", "0.2"],
+        ["region", "--samples", "20000", "--preset", "published"],
+        ["contours", "--gains", "0.5", "0.3", "0.2", "--grid", "3", "--measure", "Jinfd"],
+    ],
+)
+@pytest.mark.parametrize("suffix", [".png", ".svg"])
+def test_plot_writes_figures(tmp_path, args, suffix):
+    target = tmp_path / f"fig{suffix}"
+    out = run("plot", args[0], "--plant", "G5", *args[1:], "--out", str(target))
+    assert out.returncode == 0, out.stderr
+    assert target.stat().st_size > 5000
+
+
+@pytest.mark.parametrize(
+    "args, fragment",
+    [
+        (["metrics", "--plant", "G1"], "--gains"),
+        (["metrics", "--plant", "G1", "--gains", "1", "inf", "1"], "finite"),
+        (["metrics", "--plant", "G1", "--gains", "1", "1", "1", "--pade-order", "0"], "pade"),
+        (["robustness", "--plant", "G1", "--gains", "1", "1", "1", "--plants", "0"], "--plants"),
+        (["plot", "region", "--plant", "G1", "--out", "x.gif"], ".png"),
+        (["plot", "responses", "--plant", "G1", "--out", "x.png"], "--gains"),
+        (
+            [
+                "plot",
+                "contours",
+                "--plant",
+                "G1",
+                "--gains",
+                "1",
+                "1",
+                "1",
+                "--measure",
+                "X",
+                "--out",
+                "x.png",
+            ],
+            "--measure",
+        ),
+        (
+            [
+                "plot",
+                "responses",
+                "--plant",
+                "G1",
+                "--gains",
+                "1",
+                "1",
+                "1",
+                "--out",
+                "/nonexistent/dir/x.png",
+            ],
+            "cannot write",
+        ),
+        (["design", "--plant", "G1", "--stability", "rough"], "invalid choice"),
+    ],
+)
+def test_new_commands_bad_input_exit_2(args, fragment):
+    out = run(*args)
+    assert out.returncode == 2, out.stderr
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and fragment in lines[0], out.stderr
