@@ -1,0 +1,33 @@
+from __future__ import annotations
+
+from typing import Any
+
+from fastapi import APIRouter, Depends, HTTPException, status
+
+from pidpole_core import evaluate
+from pidpole_core.serialize import jsonable
+from services.schemas import EvaluateIn
+
+from ..deps import get_owner
+
+router = APIRouter(prefix="/v1", tags=["evaluate"])
+
+
+@router.post(
+    "/evaluate",
+    response_model=dict[str, Any],
+    responses={422: {"description": "invalid plant or gains"}},
+)
+def evaluate_gains(body: EvaluateIn, _owner: str | None = Depends(get_owner)) -> dict:
+    """Every measure of given PID gains (synchronous). Infinite values are ``null``."""
+    try:
+        plant = body.plant.to_plant()
+        ev = evaluate(
+            plant, (body.gains.Kp, body.gains.Ki, body.gains.Kd), pade_order=body.pade_order
+        )
+    except ValueError as exc:
+        raise HTTPException(
+            status.HTTP_422_UNPROCESSABLE_CONTENT,
+            [{"loc": ["body"], "msg": str(exc), "type": "value_error"}],
+        ) from None
+    return jsonable(ev.to_dict())

@@ -1,0 +1,207 @@
+"""Request and response models of the service (pydantic); validation lives here."""
+
+from __future__ import annotations
+
+import math
+from datetime import datetime
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+from pidpole_core import SOPTD, test_bench
+from pidpole_core.gains import kp_expressions
+
+PoleType = Literal["complex", "real", "mixed"]
+Status = Literal["queued", "running", "reducing", "succeeded", "failed", "cancelled"]
+
+_BENCH = test_bench()
+
+
+class PlantIn(BaseModel):
+    """A test-bench plant by name, or the four SOPTD parameters."""
+
+    model_config = ConfigDict(
+        extra="forbid",
+        allow_inf_nan=False,
+        json_schema_extra={"examples": [{"name": "G5"}, {"K": 1, "L": 1, "T": 1, "zeta": 1}]},
+    )
+
+    name: str | None = Field(None, description="test-bench plant G1..G9")
+    K: float | None = Field(None, description="gain factor (G(0) = K T^2), non-zero")
+    L: float | None = Field(None, gt=0, description="dead time > 0")
+    T: float | None = Field(None, gt=0, description="lag > 0")
+    zeta: float | None = Field(None, gt=0, description="open-loop damping > 0")
+
+    @field_validator("name")
+    @classmethod
+    def _known(cls, v: str | None) -> str | None:
+        if v is not None and v not in _BENCH:
+            raise ValueError(f"unknown plant {v!r}; choose one of {', '.join(_BENCH)}")
+        return v
+
+    @field_validator("K")
+    @classmethod
+    def _nonzero(cls, v: float | None) -> float | None:
+        if v is not None and v == 0:
+            raise ValueError("K must be non-zero")
+        return v
+
+    @model_validator(mode="after")
+    def _one_form(self) -> PlantIn:
+        params = [self.K, self.L, self.T, self.zeta]
+        if self.name is not None:
+            if any(p is not None for p in params):
+                raise ValueError("give either name or K, L, T, zeta, not both")
+        elif any(p is None for p in params):
+            raise ValueError("a plant needs a name or all of K, L, T, zeta")
+        return self
+
+    def to_plant(self) -> SOPTD:
+        if self.name is not None:
+            return _BENCH[self.name]
+        return SOPTD(self.K, self.L, self.T, self.zeta)
+
+
+Range = tuple[float, float]
+
+
+class DesignSpaceIn(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+    m: Range | None = Field(None, description="[lo, hi] of the non-dominance factor")
+    zeta_cl: Range | None = Field(None, description="[lo, hi] of the closed-loop damping")
+    omega_cl: Range | None = Field(None, description="[lo, hi] of the closed-loop frequency")
+
+    @field_validator("m", "zeta_cl", "omega_cl")
+    @classmethod
+    def _range(cls, v: Range | None) -> Range | None:
+        if v is None:
+            return v
+        lo, hi = v
+        if lo < 0:
+            raise ValueError("lower bound must be >= 0")
+        if hi < lo:
+            raise ValueError(f"range is inverted: [{lo}, {hi}]")
+        return v
+
+
+class JobIn(BaseModel):
+    """A design job: plant, sample budget, design space and method options."""
+
+    model_config = ConfigDict(
+        extra="forbid",
+        allow_inf_nan=False,
+        json_schema_extra={
+            "examples": [
+                {"plant": {"name": "G5"}, "samples": 100000, "seed": 1, "preset": "published"}
+            ]
+        },
+    )
+
+    plant: PlantIn
+    samples: int = Field(100_000, ge=1, description="Monte Carlo samples")
+    seed: int = Field(0, ge=0, le=2**63 - 1, description="random seed")
+    design_space: DesignSpaceIn | None = Field(None, description="overrides of the preset box")
+    preset: Literal["stated", "published"] = "stated"
+    pole_types: list[PoleType] = Field(
+        default_factory=lambda: ["complex", "real", "mixed"], min_length=1
+    )
+    kp_from: list[str] = Field(default_factory=lambda: ["s1", "s2", "s3", "s4"], min_length=1)
+    formulas: Literal["derived", "printed"] = "derived"
+    pade_order: int = Field(3, ge=1, le=12, description="design Padé order")
+    stability: Literal["pade", "exact"] = "pade"
+
+    @model_validator(mode="after")
+    def _consistent(self) -> JobIn:
+        allowed = kp_expressions(self.pade_order)
+        bad = [k for k in self.kp_from if k not in allowed]
+        if bad:
+            raise ValueError(f"kp_from: unknown {bad}; allowed at this pade_order: {allowed}")
+        if self.formulas == "printed" and self.pade_order != 3:
+            raise ValueError("formulas='printed' exists only for pade_order 3")
+        return self
+
+
+class Progress(BaseModel):
+    done: int
+    total: int
+
+
+class JobOut(BaseModel):
+    id: str
+    status: Status
+    progress: Progress
+    created_at: datetime
+    started_at: datetime | None = None
+    finished_at: datetime | None = None
+    error: str | None = None
+    request: dict[str, Any]
+
+
+class JobPage(BaseModel):
+    items: list[JobOut]
+    total: int
+    limit: int
+    offset: int
+
+
+class ResultOut(BaseModel):
+    """The design document, the same as ``pidpole design --json``."""
+
+    model_config = ConfigDict(extra="allow")
+
+    plant: dict[str, Any]
+    design_space: dict[str, Any]
+    samples: int
+    seed: int
+    pade_order: int
+    formulas: str
+    counts: dict[str, dict[str, int]]
+    selected: dict[str, str | None]
+    robust: dict[str, dict[str, Any] | None]
+    timing: dict[str, float]
+
+
+class PointsPage(BaseModel):
+    pole_type: PoleType
+    kp_from: str | None
+    columns: list[str]
+    items: list[list[float]]
+    total: int
+    limit: int
+    offset: int
+
+
+class GainsIn(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+    Kp: float
+    Ki: float
+    Kd: float
+
+
+class EvaluateIn(BaseModel):
+    model_config = ConfigDict(
+        extra="forbid",
+        allow_inf_nan=False,
+        json_schema_extra={
+            "examples": [{"plant": {"name": "G1"}, "gains": {"Kp": 1.2, "Ki": 0.5, "Kd": 4.5}}]
+        },
+    )
+
+    plant: PlantIn
+    gains: GainsIn
+    pade_order: int = Field(3, ge=1, le=12)
+
+
+class PlantOut(BaseModel):
+    name: str | None
+    label: str | None
+    K: float
+    L: float
+    T: float
+    zeta: float
+
+
+def finite_or_none(x: float) -> float | None:
+    return x if math.isfinite(x) else None

@@ -1,0 +1,50 @@
+"""Configuration from the environment (prefix ``PIDPOLE_``) or a ``.env`` file."""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+from pydantic import Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+from pidpole_core.sampling import BLOCK_SIZE
+
+
+class Settings(BaseSettings):
+    """Service settings. Every field is read from ``PIDPOLE_<NAME>``."""
+
+    model_config = SettingsConfigDict(env_prefix="PIDPOLE_", env_file=".env", extra="ignore")
+
+    database_url: str = Field("sqlite:///./pidpole.db", description="SQLAlchemy URL")
+    broker_url: str = Field("", description="Celery broker URL; empty runs jobs in-process")
+    max_samples: int = Field(100_000_000, ge=1, description="largest samples per job")
+    shard_samples: int = Field(
+        16 * BLOCK_SIZE, ge=1, description="samples per shard (whole blocks)"
+    )
+    api_keys: str = Field("", description="comma-separated bearer keys; empty: no auth")
+    max_active_jobs_per_key: int = Field(8, ge=1, description="queued+running jobs per key")
+    embedded_workers: int = Field(2, ge=1, description="threads of the in-process executor")
+    queue_prefix: str = Field("", description="prefix of the Celery queue names")
+    visibility_timeout: int = Field(3600, ge=1, description="seconds before Redis redelivers")
+    task_time_limit: int = Field(3600, ge=1, description="hard time limit of one task, s")
+
+    @property
+    def keys(self) -> list[str]:
+        return [k.strip() for k in self.api_keys.split(",") if k.strip()]
+
+    @property
+    def embedded(self) -> bool:
+        return not self.broker_url
+
+    @property
+    def sampling_queue(self) -> str:
+        return f"{self.queue_prefix}sampling"
+
+    @property
+    def reduce_queue(self) -> str:
+        return f"{self.queue_prefix}reduce"
+
+
+@lru_cache
+def get_settings() -> Settings:
+    return Settings()

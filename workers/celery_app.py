@@ -1,0 +1,68 @@
+"""Celery application: explicit queues ``sampling`` and ``reduce``; tasks take job IDs.
+
+Delivery is at-least-once (``acks_late``, ``reject_on_worker_lost``, prefetch 1): a task whose
+worker dies is redelivered, and the shard and reduce steps are idempotent, so a redelivery
+never duplicates points or results.
+"""
+
+from __future__ import annotations
+
+from celery import Celery
+from kombu import Queue
+from kombu.exceptions import OperationalError as BrokerError
+from sqlalchemy.exc import OperationalError as DatabaseError
+
+from services.jobs import execute_reduce, execute_shard
+from services.settings import Settings, get_settings
+
+TRANSIENT = (DatabaseError, BrokerError, ConnectionError)
+SHARD_TASK = "pidpole.sample_shard"
+REDUCE_TASK = "pidpole.reduce"
+
+
+def make_celery(settings: Settings) -> Celery:
+    app = Celery("pidpole", broker=settings.broker_url or "memory://")
+    app.conf.update(
+        task_acks_late=True,
+        task_reject_on_worker_lost=True,
+        worker_prefetch_multiplier=1,
+        task_default_queue=settings.sampling_queue,
+        task_queues=(Queue(settings.sampling_queue), Queue(settings.reduce_queue)),
+        task_routes={
+            SHARD_TASK: {"queue": settings.sampling_queue},
+            REDUCE_TASK: {"queue": settings.reduce_queue},
+        },
+        broker_transport_options={"visibility_timeout": settings.visibility_timeout},
+        broker_connection_timeout=3,
+        broker_connection_retry_on_startup=True,
+        task_time_limit=settings.task_time_limit,
+        task_soft_time_limit=max(1, settings.task_time_limit - 30),
+        task_ignore_result=True,
+        task_serializer="json",
+        accept_content=["json"],
+        worker_hijack_root_logger=False,
+    )
+    url = settings.database_url
+    retry = {
+        "autoretry_for": TRANSIENT,
+        "retry_backoff": True,
+        "retry_backoff_max": 60,
+        "max_retries": 8,
+        "acks_late": True,
+    }
+
+    @app.task(name=SHARD_TASK, **retry)
+    def sample_shard(job_id: str, index: int) -> None:
+        def dispatch_reduce(jid: str) -> None:
+            app.send_task(REDUCE_TASK, args=(jid,), queue=settings.reduce_queue)
+
+        execute_shard(url, job_id, int(index), dispatch_reduce, transient=TRANSIENT)
+
+    @app.task(name=REDUCE_TASK, **retry)
+    def reduce(job_id: str) -> None:
+        execute_reduce(url, job_id, transient=TRANSIENT)
+
+    return app
+
+
+app = make_celery(get_settings())
