@@ -8,7 +8,7 @@ never duplicates points or results.
 from __future__ import annotations
 
 from celery import Celery
-from kombu import Queue
+from kombu import Exchange, Queue
 from kombu.exceptions import OperationalError as BrokerError
 from sqlalchemy.exc import OperationalError as DatabaseError
 
@@ -27,12 +27,25 @@ def make_celery(settings: Settings) -> Celery:
         task_reject_on_worker_lost=True,
         worker_prefetch_multiplier=1,
         task_default_queue=settings.sampling_queue,
-        task_queues=(Queue(settings.sampling_queue), Queue(settings.reduce_queue)),
+        # each queue its own exchange and key: without them kombu binds every queue to the
+        # default exchange with the default key, and one message lands in both queues
+        task_queues=tuple(
+            Queue(q, Exchange(q, type="direct"), routing_key=q)
+            for q in (settings.sampling_queue, settings.reduce_queue)
+        ),
+        task_default_exchange=settings.sampling_queue,
+        task_default_routing_key=settings.sampling_queue,
         task_routes={
-            SHARD_TASK: {"queue": settings.sampling_queue},
-            REDUCE_TASK: {"queue": settings.reduce_queue},
+            SHARD_TASK: {"queue": settings.sampling_queue, "routing_key": settings.sampling_queue},
+            REDUCE_TASK: {"queue": settings.reduce_queue, "routing_key": settings.reduce_queue},
         },
-        broker_transport_options={"visibility_timeout": settings.visibility_timeout},
+        # the work of a dead worker comes back after the visibility timeout: sweep for it at
+        # least that often (kombu's default sweep runs every 10 s x 10 = 100 s)
+        broker_transport_options={
+            "visibility_timeout": settings.visibility_timeout,
+            "unacked_restore_interval": max(1, min(10, settings.visibility_timeout // 2)),
+            "unacked_restore_throttle": 1,
+        },
         broker_connection_timeout=3,
         broker_connection_retry_on_startup=True,
         task_time_limit=settings.task_time_limit,

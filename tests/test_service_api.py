@@ -1,0 +1,225 @@
+"""The HTTP service with the embedded executor, on SQLite and on PostgreSQL (real databases)."""
+
+import csv
+import io
+import json
+import subprocess
+import sys
+import time
+
+import pytest
+from fastapi.testclient import TestClient
+from service_fixtures import database_url, pg_url  # noqa: F401  (fixtures)
+
+from api.main import create_app
+from pidpole_core import design, test_bench
+from pidpole_core.serialize import jsonable
+from services.settings import Settings
+
+SMALL = {"plant": {"name": "G5"}, "samples": 200_000, "seed": 7, "preset": "published"}
+
+
+def client_for(url, **overrides):
+    settings = Settings(database_url=url, broker_url="", shard_samples=65536, **overrides)
+    return TestClient(create_app(settings, migrate=True))
+
+
+def wait(client, job_id, headers=None, timeout=180):
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        job = client.get(f"/v1/jobs/{job_id}", headers=headers).json()
+        if job["status"] in ("succeeded", "failed", "cancelled"):
+            return job
+        time.sleep(0.1)
+    raise AssertionError(f"job {job_id} did not finish: {job}")
+
+
+def without_timing(doc):
+    return {k: v for k, v in doc.items() if k != "timing"}
+
+
+def test_job_lifecycle_and_identical_result(database_url):  # noqa: F811
+    with client_for(database_url) as c:
+        r = c.post("/v1/jobs", json=SMALL)
+        assert r.status_code == 202
+        job = r.json()
+        assert r.headers["location"] == f"/v1/jobs/{job['id']}"
+        assert job["status"] in ("queued", "running") and job["progress"]["total"] == 4
+        early = c.get(f"/v1/jobs/{job['id']}/result")
+        assert early.status_code in (200, 409)
+        done = wait(c, job["id"])
+        assert done["status"] == "succeeded" and done["progress"] == {"done": 4, "total": 4}
+        assert done["started_at"] and done["finished_at"]
+        result = c.get(f"/v1/jobs/{job['id']}/result").json()
+    lib = jsonable(design(test_bench()["G5"], 200_000, 7, preset="published").to_dict())
+    assert without_timing(result) == without_timing(lib)
+    cli = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pidpole_core.cli",
+            "design",
+            "--plant",
+            "G5",
+            "--samples",
+            "200000",
+            "--seed",
+            "7",
+            "--preset",
+            "published",
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    assert without_timing(json.loads(cli.stdout)) == without_timing(result)
+
+
+def test_points_json_and_csv_paging(database_url):  # noqa: F811
+    with client_for(database_url) as c:
+        jid = c.post("/v1/jobs", json=SMALL).json()["id"]
+        wait(c, jid)
+        page = c.get(f"/v1/jobs/{jid}/points", params={"pole_type": "real", "limit": 5}).json()
+        res = design(test_bench()["G5"], 200_000, 7, preset="published")
+        pts = res.stable_points("real")
+        assert page["total"] == len(pts) and page["kp_from"] == res.selected["real"]
+        assert page["columns"] == ["m", "zeta_cl", "omega_cl", "Kp", "Ki", "Kd"]
+        assert page["items"] == pts[:5].tolist()
+        nxt = c.get(f"/v1/jobs/{jid}/points", params={"limit": 5, "offset": 5}).json()
+        assert nxt["items"] == pts[5:10].tolist()
+        other = c.get(
+            f"/v1/jobs/{jid}/points",
+            params={"pole_type": "complex", "kp_from": "s2", "limit": 100000},
+        ).json()
+        assert other["total"] == res.counts["complex", "s2"]
+        text = c.get(f"/v1/jobs/{jid}/points", params={"format": "csv", "limit": 3})
+        assert text.headers["content-type"].startswith("text/csv")
+        rows = list(csv.reader(io.StringIO(text.text)))
+        assert rows[0] == ["m", "zeta_cl", "omega_cl", "Kp", "Ki", "Kd"]
+        assert [[float(x) for x in r] for r in rows[1:]] == pts[:3].tolist()
+        assert c.get(f"/v1/jobs/{jid}/points", params={"kp_from": "s9"}).status_code == 422
+
+
+def test_listing_filtering_cancelling_and_missing(database_url):  # noqa: F811
+    with client_for(database_url) as c:
+        small = c.post("/v1/jobs", json=SMALL).json()["id"]
+        wait(c, small)
+        big = c.post("/v1/jobs", json={**SMALL, "samples": 5_000_000}).json()["id"]
+        cancelled = c.delete(f"/v1/jobs/{big}").json()
+        assert cancelled["status"] == "cancelled"
+        time.sleep(1.0)
+        job = c.get(f"/v1/jobs/{big}").json()
+        assert job["status"] == "cancelled" and job["progress"]["done"] < job["progress"]["total"]
+        assert c.get(f"/v1/jobs/{big}/result").status_code == 409
+        page = c.get("/v1/jobs").json()
+        assert page["total"] == 2 and {j["id"] for j in page["items"]} == {small, big}
+        only = c.get("/v1/jobs", params={"status": "succeeded"}).json()
+        assert [j["id"] for j in only["items"]] == [small]
+        assert c.get("/v1/jobs", params={"limit": 1, "offset": 1}).json()["items"][0]["id"] == small
+        assert c.get("/v1/jobs/nope").status_code == 404
+        assert c.get("/v1/jobs/nope/result").status_code == 404
+        assert c.delete("/v1/jobs/nope").status_code == 404
+        # deleting a finished job leaves it as it is
+        assert c.delete(f"/v1/jobs/{small}").json()["status"] == "succeeded"
+
+
+BAD = [
+    ({"plant": {"K": -1, "L": -1, "T": 1, "zeta": 1}}, ["body", "plant", "L"]),
+    ({"plant": {"K": 1, "L": 1, "T": 0, "zeta": 1}}, ["body", "plant", "T"]),
+    ({"plant": {"K": 0, "L": 1, "T": 1, "zeta": 1}}, ["body", "plant", "K"]),
+    ({"plant": {"name": "G10"}}, ["body", "plant", "name"]),
+    ({"plant": {"name": "G1"}, "design_space": {"m": [5, 1]}}, ["body", "design_space", "m"]),
+    ({"plant": {"name": "G1"}, "pole_types": ["imaginary"]}, ["body", "pole_types", 0]),
+    ({"plant": {"name": "G1"}, "samples": 0}, ["body", "samples"]),
+    ({"plant": {"name": "G1"}, "samples": 10**9}, ["body", "samples"]),
+    ({"plant": {"name": "G1"}, "kp_from": ["s9"]}, ["body"]),
+    ({"plant": {"name": "G1"}, "extra": 1}, ["body", "extra"]),
+]
+
+
+@pytest.mark.parametrize("body, loc", BAD)
+def test_bad_input_is_422_naming_the_field(sqlite_url, body, loc):
+    with client_for(sqlite_url, max_samples=10**8) as c:
+        r = c.post("/v1/jobs", json=body)
+        assert r.status_code == 422, r.text
+        assert any(d["loc"][: len(loc)] == loc for d in r.json()["detail"]), r.json()
+
+
+@pytest.mark.parametrize(
+    "raw",
+    [
+        b'{"plant": {"K": NaN, "L": 1, "T": 1, "zeta": 1}}',
+        b"{bad",
+        b'{"plant": {"name": "G1"}, "design_space": {"m": [NaN, 1]}}',
+    ],
+)
+def test_non_finite_and_malformed_json_are_422(sqlite_url, raw):
+    with client_for(sqlite_url) as c:
+        r = c.post("/v1/jobs", content=raw, headers={"content-type": "application/json"})
+        assert r.status_code == 422
+
+
+@pytest.fixture
+def sqlite_url(tmp_path):
+    return f"sqlite:///{tmp_path / 'pidpole.db'}"
+
+
+def test_api_keys_isolate_jobs(sqlite_url):
+    with client_for(sqlite_url, api_keys="alpha,beta") as c:
+        a, b = {"Authorization": "Bearer alpha"}, {"Authorization": "Bearer beta"}
+        assert c.post("/v1/jobs", json=SMALL).status_code == 401
+        assert c.get("/v1/jobs", headers={"Authorization": "Bearer nope"}).status_code == 401
+        assert c.get("/v1/plants").status_code == 401
+        jid = c.post("/v1/jobs", json=SMALL, headers=a).json()["id"]
+        wait(c, jid, headers=a)
+        assert c.get(f"/v1/jobs/{jid}", headers=b).status_code == 404
+        assert c.get(f"/v1/jobs/{jid}/result", headers=b).status_code == 404
+        assert c.delete(f"/v1/jobs/{jid}", headers=b).status_code == 404
+        assert c.get("/v1/jobs", headers=b).json()["total"] == 0
+        assert c.get("/v1/jobs", headers=a).json()["total"] == 1
+        assert c.get(f"/v1/jobs/{jid}/result", headers=a).status_code == 200
+        assert c.get("/healthz").status_code == 200  # health needs no key
+
+
+def test_too_many_active_jobs_is_429(sqlite_url):
+    with client_for(sqlite_url, max_active_jobs_per_key=2, embedded_workers=1) as c:
+        big = {**SMALL, "samples": 3_000_000}
+        ids = [c.post("/v1/jobs", json=big).json()["id"] for _ in range(2)]
+        r = c.post("/v1/jobs", json=big)
+        assert r.status_code == 429 and "Retry-After" in r.headers
+        for jid in ids:
+            c.delete(f"/v1/jobs/{jid}")
+        assert c.post("/v1/jobs", json=SMALL).status_code == 202
+
+
+def test_plants_evaluate_and_health(sqlite_url):
+    with client_for(sqlite_url) as c:
+        plants = c.get("/v1/plants").json()
+        assert [p["name"] for p in plants] == [f"G{i}" for i in range(1, 10)]
+        ev = c.post(
+            "/v1/evaluate",
+            json={"plant": {"name": "G1"}, "gains": {"Kp": 1.2, "Ki": 0.5, "Kd": 4.5}},
+        ).json()
+        assert ev["stable"] and ev["exact"]["Gm"] == pytest.approx(3.141592653589793, rel=1e-9)
+        unstable = c.post(
+            "/v1/evaluate", json={"plant": {"name": "G8"}, "gains": {"Kp": 5, "Ki": 1, "Kd": 2}}
+        ).json()
+        assert unstable["stable"] is False and unstable["Ms"] is None
+        bad = c.post("/v1/evaluate", json={"plant": {"name": "G1"}, "gains": {"Kp": 1}})
+        assert bad.status_code == 422
+        assert c.get("/healthz").json() == {"status": "ok"}
+        ready = c.get("/readyz").json()
+        assert ready["status"] == "ready" and ready["mode"] == "embedded"
+
+
+def test_unfinished_jobs_resume_after_a_restart(sqlite_url):
+    with client_for(sqlite_url, embedded_workers=1) as c:
+        jid = c.post("/v1/jobs", json={**SMALL, "samples": 2_000_000}).json()["id"]
+    # the first process is gone (its pool was shut down mid-job); a new one picks the job up
+    with client_for(sqlite_url) as c:
+        job = wait(c, jid)
+        assert job["status"] == "succeeded"
+        result = c.get(f"/v1/jobs/{jid}/result").json()
+    lib = jsonable(design(test_bench()["G5"], 2_000_000, 7, preset="published").to_dict())
+    assert without_timing(result) == without_timing(lib)
