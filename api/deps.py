@@ -46,3 +46,7 @@ def get_owner(
 
 def get_dispatcher(request: Request):
     return request.app.state.dispatcher
+
+
+#: Documented on every /v1 route: with keys configured, a missing or wrong key is a 401.
+AUTH_RESPONSES = {401: {"description": "missing or invalid API key (when the service has keys)"}}

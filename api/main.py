@@ -8,6 +8,7 @@ from contextlib import asynccontextmanager
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from pidpole_core import __version__
 from services.migrate import upgrade
@@ -47,6 +48,8 @@ def create_app(settings: Settings | None = None, *, migrate: bool | None = None)
         version=__version__,
         summary="Robust PID tuning for SOPTD processes by dominant pole placement",
         lifespan=lifespan,
+        # operation ids are the route names: generated clients get readable functions
+        generate_unique_id_function=lambda route: route.name,
     )
     app.state.settings = settings
 
@@ -58,6 +61,35 @@ def create_app(settings: Settings | None = None, *, migrate: bool | None = None)
             for e in exc.errors()
         ]
         return JSONResponse(status_code=422, content={"detail": errors})
+
+    @app.exception_handler(StarletteHTTPException)
+    async def _http(request: Request, exc: StarletteHTTPException):
+        headers = dict(exc.headers or {})
+        if exc.status_code == 400 and "parsing the body" in str(exc.detail):
+            # an undecodable body is malformed input like any other: 422 naming the body
+            return JSONResponse(
+                status_code=422,
+                content={
+                    "detail": [
+                        {
+                            "loc": ["body"],
+                            "msg": "the body is not valid UTF-8 JSON",
+                            "type": "json_invalid",
+                        }
+                    ]
+                },
+            )
+        if exc.status_code == 405:
+            # Starlette names only the first matching route's methods; list them all
+            methods = set()
+            for route in app.routes:
+                regex = getattr(route, "path_regex", None)
+                if regex is not None and regex.match(request.url.path):
+                    methods |= set(getattr(route, "methods", None) or ())
+            headers["Allow"] = ", ".join(sorted(methods))
+        return JSONResponse(
+            status_code=exc.status_code, content={"detail": exc.detail}, headers=headers
+        )
 
     for router in (jobs.router, plants.router, evaluate.router, health.router):
         app.include_router(router)

@@ -24,16 +24,16 @@ class EmbeddedDispatcher:
     def _shard(self, job_id: str, index: int) -> None:
         try:
             execute_shard(self.url, job_id, index, self.submit_reduce)
-        except Exception:  # already recorded on the job
-            pass
+        except Exception:  # computation errors are recorded on the job
+            log.debug("job %s shard %s raised", job_id, index, exc_info=True)
         finally:
             self._futures.pop((job_id, index), None)
 
     def _reduce(self, job_id: str) -> None:
         try:
             execute_reduce(self.url, job_id)
-        except Exception:
-            pass
+        except Exception:  # recorded on the job
+            log.debug("job %s reduction raised", job_id, exc_info=True)
 
     def submit_shards(self, job_id: str, indices: list[int]) -> dict[int, str | None]:
         for i in indices:
@@ -41,7 +41,10 @@ class EmbeddedDispatcher:
         return dict.fromkeys(indices)
 
     def submit_reduce(self, job_id: str) -> None:
-        self.pool.submit(self._reduce, job_id)
+        try:
+            self.pool.submit(self._reduce, job_id)
+        except RuntimeError:  # shutting down: the job stays 'reducing' and resumes at start-up
+            log.info("job %s: reduction deferred to the next start", job_id)
 
     def revoke(self, job_id: str, task_ids: list[str]) -> None:
         for (jid, _), fut in list(self._futures.items()):

@@ -277,14 +277,16 @@ def execute_shard(
     error is recorded on the job, which fails with the reason, and re-raised.
     """
     try:
-        if run_shard(url, job_id, index):
-            dispatch_reduce(job_id)
+        complete = run_shard(url, job_id, index)
     except transient:
         raise
     except Exception as exc:  # record why: a failed job never hangs
         log.exception("job %s shard %s failed", job_id, index)
         fail_job(url, job_id, f"shard {index}: {type(exc).__name__}: {exc}")
         raise
+    if complete:
+        # a failure to dispatch is not the job's failure: it stays 'reducing' and is resumed
+        dispatch_reduce(job_id)
 
 
 def execute_reduce(url: str, job_id: str, transient: tuple[type[BaseException], ...] = ()) -> None:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from datetime import datetime
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
@@ -22,6 +22,7 @@ class PlantIn(BaseModel):
 
     model_config = ConfigDict(
         extra="forbid",
+        strict=True,
         allow_inf_nan=False,
         json_schema_extra={"examples": [{"name": "G5"}, {"K": 1, "L": 1, "T": 1, "zeta": 1}]},
     )
@@ -62,11 +63,13 @@ class PlantIn(BaseModel):
         return SOPTD(self.K, self.L, self.T, self.zeta)
 
 
-Range = tuple[float, float]
+Range = Annotated[list[float], Field(min_length=2, max_length=2)]
+#: s1..s13 exist at pade_order 12; which exist at a given order is checked with it
+KpName = Annotated[str, Field(pattern=r"^(s([1-9]|1[0-3])|lsq)$")]
 
 
 class DesignSpaceIn(BaseModel):
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False)
 
     m: Range | None = Field(None, description="[lo, hi] of the non-dominance factor")
     zeta_cl: Range | None = Field(None, description="[lo, hi] of the closed-loop damping")
@@ -90,6 +93,7 @@ class JobIn(BaseModel):
 
     model_config = ConfigDict(
         extra="forbid",
+        strict=True,
         allow_inf_nan=False,
         json_schema_extra={
             "examples": [
@@ -106,7 +110,11 @@ class JobIn(BaseModel):
     pole_types: list[PoleType] = Field(
         default_factory=lambda: ["complex", "real", "mixed"], min_length=1
     )
-    kp_from: list[str] = Field(default_factory=lambda: ["s1", "s2", "s3", "s4"], min_length=1)
+    kp_from: list[KpName] = Field(
+        default_factory=lambda: ["s1", "s2", "s3", "s4"],
+        min_length=1,
+        description="Kp expressions: s1..s(r+1) at Padé order r, or lsq",
+    )
     formulas: Literal["derived", "printed"] = "derived"
     pade_order: int = Field(3, ge=1, le=12, description="design Padé order")
     stability: Literal["pade", "exact"] = "pade"
@@ -173,7 +181,7 @@ class PointsPage(BaseModel):
 
 
 class GainsIn(BaseModel):
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+    model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False)
 
     Kp: float
     Ki: float
@@ -183,6 +191,7 @@ class GainsIn(BaseModel):
 class EvaluateIn(BaseModel):
     model_config = ConfigDict(
         extra="forbid",
+        strict=True,
         allow_inf_nan=False,
         json_schema_extra={
             "examples": [{"plant": {"name": "G1"}, "gains": {"Kp": 1.2, "Ki": 0.5, "Kd": 4.5}}]

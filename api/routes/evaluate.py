@@ -8,9 +8,9 @@ from pidpole_core import evaluate
 from pidpole_core.serialize import jsonable
 from services.schemas import EvaluateIn
 
-from ..deps import get_owner
+from ..deps import AUTH_RESPONSES, get_owner
 
-router = APIRouter(prefix="/v1", tags=["evaluate"])
+router = APIRouter(prefix="/v1", tags=["evaluate"], responses=AUTH_RESPONSES)
 
 
 @router.post(

@@ -17,9 +17,9 @@ from services.models import Job
 from services.schemas import JobIn, JobOut, JobPage, PointsPage, PoleType, Progress, ResultOut
 from services.settings import Settings
 
-from ..deps import get_dispatcher, get_owner, get_session, get_settings
+from ..deps import AUTH_RESPONSES, get_dispatcher, get_owner, get_session, get_settings
 
-router = APIRouter(prefix="/v1/jobs", tags=["jobs"])
+router = APIRouter(prefix="/v1/jobs", tags=["jobs"], responses=AUTH_RESPONSES)
 
 ACTIVE = ("queued", "running", "reducing")
 

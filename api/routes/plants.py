@@ -5,9 +5,9 @@ from fastapi import APIRouter, Depends
 from pidpole_core import test_bench
 from services.schemas import PlantOut
 
-from ..deps import get_owner
+from ..deps import AUTH_RESPONSES, get_owner
 
-router = APIRouter(prefix="/v1", tags=["plants"])
+router = APIRouter(prefix="/v1", tags=["plants"], responses=AUTH_RESPONSES)
 
 
 @router.get("/plants", response_model=list[PlantOut])
