@@ -9,8 +9,8 @@ __all__ = ["robust_centroid"]
 #: Silhouette above which a k > 1 clustering is taken as real structure ("strong" in
 #: Kaufman & Rousseeuw's scale); a single convex blob cut by k-means scores well below it.
 SILHOUETTE_THRESHOLD = 0.7
-_MODALITY_SUBSAMPLE = 5000
-_SILHOUETTE_SAMPLE = 2000
+_MODALITY_SUBSAMPLE = 3000
+_SILHOUETTE_SAMPLE = 1000
 
 
 def _cluster_summary(points: np.ndarray, centre: np.ndarray) -> dict:

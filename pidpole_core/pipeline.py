@@ -271,21 +271,38 @@ def _merge(config: DesignConfig, shards: Sequence[ShardResult]) -> ShardResult:
     return ShardResult(0, expected, counts, masks, sum(s.seconds for s in shards))
 
 
+def stable_points_many(
+    config: DesignConfig, masks: dict[tuple[str, str], Sequence[np.ndarray]]
+) -> dict[tuple[str, str], np.ndarray]:
+    """Regenerate the stable points of several designs in one pass over the blocks.
+
+    Returns arrays ``(n, 6)`` with columns POINT_COLUMNS, in sample order. The samples of a
+    block are drawn once for all designs: drawing them is most of the cost.
+    """
+    loop = _monic(loop_polynomial(config.plant, config.pade_order))
+    parts: dict[tuple[str, str], list[np.ndarray]] = {key: [] for key in masks}
+    for block in range(n_blocks(config.samples)):
+        start, stop = block_range(config.samples, block)
+        unpacked = {
+            key: np.unpackbits(m[block], count=stop - start).astype(bool)
+            for key, m in masks.items()
+        }
+        if not any(u.any() for u in unpacked.values()):
+            continue
+        specs = block_samples(config.space, config.seed, block, config.samples)
+        for (pt, kf), mask in unpacked.items():
+            if mask.any():
+                sel = specs[:, mask]
+                kps, Ki, Kd = _design_gains(config, loop, pt, sel, (kf,))
+                parts[pt, kf].append(np.vstack([sel, kps[kf], Ki, Kd]).T)
+    return {key: np.vstack(p) if p else np.empty((0, 6)) for key, p in parts.items()}
+
+
 def stable_points(
     config: DesignConfig, masks: Sequence[np.ndarray], pole_type: str, kp_from: str
 ) -> np.ndarray:
     """Regenerate the stable points of one design: array ``(n, 6)``, columns POINT_COLUMNS."""
-    loop = _monic(loop_polynomial(config.plant, config.pade_order))
-    parts = []
-    for block, packed in enumerate(masks):
-        start, stop = block_range(config.samples, block)
-        mask = np.unpackbits(packed, count=stop - start).astype(bool)
-        if not mask.any():
-            continue
-        specs = block_samples(config.space, config.seed, block, config.samples)[:, mask]
-        kps, Ki, Kd = _design_gains(config, loop, pole_type, specs, (kp_from,))
-        parts.append(np.vstack([specs, kps[kp_from], Ki, Kd]).T)
-    return np.vstack(parts) if parts else np.empty((0, 6))
+    return stable_points_many(config, {(pole_type, kp_from): masks})[pole_type, kp_from]
 
 
 @dataclass
@@ -334,11 +351,14 @@ def reduce_shards(config: DesignConfig, shards: Sequence[ShardResult]) -> Design
     robust: dict[str, dict | None] = {}
     for pt in config.pole_types:
         best = max(config.kp_from, key=lambda kf: merged.counts[pt, kf])  # first wins ties
-        if merged.counts[pt, best] == 0:
-            selected[pt], robust[pt] = None, None
+        selected[pt] = best if merged.counts[pt, best] > 0 else None
+    chosen = {(pt, kf): merged.masks[pt, kf] for pt, kf in selected.items() if kf is not None}
+    points = stable_points_many(config, chosen)  # one pass over the samples for all types
+    for pt in config.pole_types:
+        if selected[pt] is None:
+            robust[pt] = None
             continue
-        selected[pt] = best
-        pts = stable_points(config, merged.masks[pt, best], pt, best)
+        pts = points[pt, selected[pt]]
         robust[pt] = robust_centroid(pts[:, 3:], random_state=config.random_state)
         centre = (robust[pt]["Kp"], robust[pt]["Ki"], robust[pt]["Kd"])
         ev = evaluate(config.plant, centre, pade_order=config.pade_order)

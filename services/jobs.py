@@ -15,6 +15,7 @@ from __future__ import annotations
 import io
 import logging
 import time
+import zlib
 from collections.abc import Callable
 from datetime import UTC, datetime
 
@@ -140,13 +141,15 @@ def create_job(session: Session, job_in: JobIn, owner: str | None, shard_samples
 
 
 def _pack(arrays: dict) -> bytes:
+    # zlib level 1: the masks are mostly zeros; level 6 (savez_compressed) took 100 ms per
+    # 1M-sample shard for 20 % fewer bytes, level 1 takes 18 ms
     buf = io.BytesIO()
-    np.savez_compressed(buf, **arrays)
-    return buf.getvalue()
+    np.savez(buf, **arrays)
+    return zlib.compress(buf.getvalue(), 1)
 
 
 def _unpack(blob: bytes) -> dict:
-    with np.load(io.BytesIO(blob)) as z:
+    with np.load(io.BytesIO(zlib.decompress(blob))) as z:
         return {k: z[k] for k in z.files}
 
 

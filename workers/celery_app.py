@@ -8,6 +8,7 @@ never duplicates points or results.
 from __future__ import annotations
 
 from celery import Celery
+from celery.signals import worker_process_init
 from kombu import Exchange, Queue
 from kombu.exceptions import OperationalError as BrokerError
 from sqlalchemy.exc import OperationalError as DatabaseError
@@ -76,6 +77,14 @@ def make_celery(settings: Settings) -> Celery:
         execute_reduce(url, job_id, transient=TRANSIENT)
 
     return app
+
+
+@worker_process_init.connect
+def _preload(**_kwargs) -> None:
+    # scikit-learn takes ~1 s to import: pay it when a worker process starts, not inside the
+    # first reduction of every job
+    import sklearn.cluster
+    import sklearn.metrics  # noqa: F401
 
 
 app = make_celery(get_settings())
