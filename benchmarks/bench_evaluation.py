@@ -20,7 +20,6 @@ import json
 import os
 import statistics
 import sys
-import time
 import warnings
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -28,6 +27,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import control
 import numpy as np
+from _timing import median_time
 
 from pidpole_core import PRESETS, DesignConfig, evaluate, loop_polynomial, test_bench
 from pidpole_core.baselines import simc
@@ -39,15 +39,6 @@ from pidpole_core.robustness import (
     perturbed_plants,
 )
 from pidpole_core.sampling import n_blocks
-
-
-def _median(fn, repeats):
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
 
 
 def _python_control_measures(plant, gains):
@@ -91,16 +82,16 @@ def main(argv=None) -> int:
     for g in bench.values():
         gains = simc(g)
         evaluate(g, gains)  # warm up
-        ev_times.append(_median(lambda g=g, gains=gains: evaluate(g, gains), args.repeats))
-        pc_times.append(_median(lambda g=g, gains=gains: _python_control_measures(g, gains), 1))
+        ev_times.append(median_time(lambda g=g, gains=gains: evaluate(g, gains), args.repeats))
+        pc_times.append(median_time(lambda g=g, gains=gains: _python_control_measures(g, gains), 1))
     t_eval, t_pc = statistics.median(ev_times), statistics.median(pc_times)
 
     g = bench["G5"]
     gains = simc(g)
-    t_scan = _median(
+    t_scan = median_time(
         lambda: max_allowable_perturbation(g, gains, n_plants=args.plants), args.repeats
     )
-    t_roots = _median(lambda: _roots_scan(g, gains, args.roots_plants, 0), 1) * (
+    t_roots = median_time(lambda: _roots_scan(g, gains, args.roots_plants, 0), 1) * (
         args.plants / args.roots_plants
     )
 
@@ -109,8 +100,8 @@ def main(argv=None) -> int:
     for name in ("G1", "G5", "G9"):
         cfg_p = DesignConfig(bench[name], args.samples, 1, PRESETS["published"])
         cfg_e = DesignConfig(bench[name], args.samples, 1, PRESETS["published"], stability="exact")
-        tp = _median(lambda c=cfg_p, b=blocks: run_shard(c, 0, b), args.repeats)
-        te = _median(lambda c=cfg_e, b=blocks: run_shard(c, 0, b), args.repeats)
+        tp = median_time(lambda c=cfg_p, b=blocks: run_shard(c, 0, b), args.repeats)
+        te = median_time(lambda c=cfg_e, b=blocks: run_shard(c, 0, b), args.repeats)
         ratios.append((name, tp, te))
     report = {
         "evaluate_ms_median": 1e3 * t_eval,

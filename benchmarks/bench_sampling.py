@@ -19,10 +19,8 @@ import argparse
 import json
 import os
 import resource
-import statistics
 import subprocess
 import sys
-import time
 
 # one core, as the target says; must be set before numpy loads its BLAS
 os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -30,20 +28,12 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("MKL_NUM_THREADS", "1")
 
 import numpy as np
+from _timing import median_time
 
 from pidpole_core import PRESETS, DesignConfig, gains, loop_polynomial, test_bench
 from pidpole_core.pipeline import run_shard
 from pidpole_core.sampling import block_samples, n_blocks
 from pidpole_core.stability import eigen_stable, routh_hurwitz
-
-
-def _median_time(fn, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
 
 
 def _subset_polynomials(config: DesignConfig, n: int) -> np.ndarray:
@@ -105,18 +95,18 @@ def main(argv=None) -> int:
     config = DesignConfig(test_bench()[args.plant], args.samples, 1, PRESETS["published"])
     designs = len(config.designs)
     blocks = n_blocks(config.samples)
-    t_pipe = _median_time(lambda: run_shard(config, 0, blocks), args.repeats)
+    t_pipe = median_time(lambda: run_shard(config, 0, blocks), args.repeats)
 
     eig_n = min(args.eig_subset, args.samples)
     polys = _subset_polynomials(config, eig_n)
-    t_eig = _median_time(lambda: eigen_stable(polys), max(1, args.repeats // 2)) * (
+    t_eig = median_time(lambda: eigen_stable(polys), max(1, args.repeats // 2)) * (
         args.samples / eig_n
     )
     agree = bool(np.array_equal(routh_hurwitz(polys), eigen_stable(polys)))
 
     roots_n = min(args.roots_subset, eig_n)
     sub = polys.reshape(designs, eig_n, -1)[:, :roots_n].reshape(-1, polys.shape[-1])
-    t_roots = _median_time(lambda: _roots_loop(sub), 1) * (args.samples / roots_n)
+    t_roots = median_time(lambda: _roots_loop(sub), 1) * (args.samples / roots_n)
 
     mem = _peak_memory(args.memory_samples, args.plant)
     report = {

@@ -63,3 +63,37 @@ def test_evaluation_benchmark_runs_at_small_size():
         "G5",
         "G9",
     }
+
+
+def test_service_benchmark_runs_at_small_size():
+    import redis
+    from conftest import require
+
+    try:
+        redis.Redis.from_url("redis://127.0.0.1:6379/14", socket_connect_timeout=1).ping()
+        up = True
+    except Exception:
+        up = False
+    require(up, "Redis not reachable at 127.0.0.1:6379 (the service benchmark needs it)")
+    bench = BENCH.parent / "bench_service.py"
+    out = subprocess.run(
+        [
+            sys.executable,
+            str(bench),
+            "--samples",
+            "300000",
+            "--shard-samples",
+            "131072",
+            "--burst",
+            "10",
+            "--concurrency",
+            "5",
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert out.returncode == 0, out.stderr[-3000:]
+    report = json.loads(out.stdout)
+    assert report["shards"] == 3 and report["submit_latency_median_ms"] > 0
