@@ -12,7 +12,8 @@ from pidpole_core import SOPTD, test_bench
 from pidpole_core.gains import kp_expressions
 
 PoleType = Literal["complex", "real", "mixed"]
-Status = Literal["queued", "running", "reducing", "succeeded", "failed", "cancelled"]
+#: Job status as clients see it; the internal "reducing" step reads as "running"
+Status = Literal["queued", "running", "succeeded", "failed", "cancelled"]
 
 _BENCH = test_bench()
 

@@ -223,3 +223,17 @@ def test_unfinished_jobs_resume_after_a_restart(sqlite_url):
         result = c.get(f"/v1/jobs/{jid}/result").json()
     lib = jsonable(design(test_bench()["G5"], 2_000_000, 7, preset="published").to_dict())
     assert without_timing(result) == without_timing(lib)
+
+
+def test_clients_see_only_the_documented_statuses(sqlite_url):
+    from services.db import session_scope
+    from services.models import Job
+
+    with client_for(sqlite_url) as c:
+        jid = c.post("/v1/jobs", json=SMALL).json()["id"]
+        wait(c, jid)
+        with session_scope(sqlite_url) as s:  # pretend the job is in its reduction step
+            s.get(Job, jid).status = "reducing"
+        assert c.get(f"/v1/jobs/{jid}").json()["status"] == "running"
+        assert c.get("/v1/jobs", params={"status": "running"}).json()["total"] == 1
+        assert c.get("/v1/jobs", params={"status": "reducing"}).status_code == 422

@@ -14,7 +14,16 @@ from sqlalchemy.orm import Session
 from pidpole_core.pipeline import POINT_COLUMNS
 from services.jobs import JobError, cancel_job, create_job, fail_job, job_points
 from services.models import Job
-from services.schemas import JobIn, JobOut, JobPage, PointsPage, PoleType, Progress, ResultOut
+from services.schemas import (
+    JobIn,
+    JobOut,
+    JobPage,
+    PointsPage,
+    PoleType,
+    Progress,
+    ResultOut,
+    Status,
+)
 from services.settings import Settings
 
 from ..deps import AUTH_RESPONSES, get_dispatcher, get_owner, get_session, get_settings
@@ -27,7 +36,7 @@ ACTIVE = ("queued", "running", "reducing")
 def _out(job: Job) -> JobOut:
     return JobOut(
         id=job.id,
-        status=job.status,
+        status="running" if job.status == "reducing" else job.status,
         progress=Progress(done=job.shards_done, total=job.n_shards),
         created_at=job.created_at,
         started_at=job.started_at,
@@ -118,8 +127,7 @@ def submit_job(
 
 @router.get("", response_model=JobPage)
 def list_jobs(
-    status_: Literal["queued", "running", "reducing", "succeeded", "failed", "cancelled"]
-    | None = Query(None, alias="status"),
+    status_: Status | None = Query(None, alias="status"),
     limit: int = Query(50, ge=1, le=500),
     offset: int = Query(0, ge=0),
     session: Session = Depends(get_session),
@@ -128,7 +136,9 @@ def list_jobs(
     """The caller's jobs, newest first."""
     where = [Job.owner.is_(None) if owner is None else Job.owner == owner]
     if status_ is not None:
-        where.append(Job.status == status_)
+        # "running" covers the internal reduction step too
+        internal = ("running", "reducing") if status_ == "running" else (status_,)
+        where.append(Job.status.in_(internal))
     total = session.execute(select(func.count()).select_from(Job).where(*where)).scalar_one()
     jobs = (
         session.execute(
