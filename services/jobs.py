@@ -31,7 +31,7 @@ from pidpole_core.sampling import BLOCK_SIZE, PRESETS, n_blocks
 from pidpole_core.serialize import jsonable
 
 from .db import session_scope
-from .models import FINISHED, Job, Result, Shard
+from .models import ACTIVE, FINISHED, Job, Result, Shard
 from .schemas import JobIn
 
 log = logging.getLogger("pidpole.jobs")
@@ -167,8 +167,12 @@ def run_shard(url: str, job_id: str, index: int) -> bool:
             select(Shard).where(Shard.job_id == job_id, Shard.index == index)
         ).scalar_one()
         if shard.status != "done":
-            if job.status == "queued":
-                job.status, job.started_at = "running", _now()
+            # conditional transitions: a concurrent cancellation is never overwritten
+            s.execute(
+                update(Job)
+                .where(Job.id == job_id, Job.status == "queued")
+                .values(status="running", started_at=_now())
+            )
             shard.attempts += 1
             cfg = config_from_dict(job.config)
             first, last = shard.first_block, shard.last_block
@@ -190,10 +194,12 @@ def run_shard(url: str, job_id: str, index: int) -> bool:
             .where(Shard.job_id == job_id, Shard.status == "done")
         ).scalar_one()
         s.execute(update(Job).where(Job.id == job_id).values(shards_done=done))
-        job = s.get(Job, job_id)
-        complete = job is not None and job.status not in FINISHED and done == job.n_shards
-        if complete:
-            job.status = "reducing"
+        claimed = s.execute(
+            update(Job)
+            .where(Job.id == job_id, Job.status.in_(ACTIVE), Job.n_shards == done)
+            .values(status="reducing")
+        )
+        complete = claimed.rowcount == 1
     return complete
 
 
@@ -222,24 +228,37 @@ def reduce_job(url: str, job_id: str) -> None:
             job = s.get(Job, job_id)
             if job is None or job.status in FINISHED:
                 return
+            finished = s.execute(
+                update(Job)
+                .where(Job.id == job_id, Job.status.in_(ACTIVE))
+                .values(status="succeeded", finished_at=_now())
+            )
+            if finished.rowcount != 1:  # cancelled or failed meanwhile: keep that outcome
+                return
             s.add(Result(job_id=job_id, document=doc))
-            job.status, job.finished_at = "succeeded", _now()
     except IntegrityError:  # a duplicate reduction got there first
         log.info("job %s: result already stored", job_id)
 
 
 def fail_job(url: str, job_id: str, message: str) -> None:
     with session_scope(url) as s:
-        job = s.get(Job, job_id)
-        if job is not None and job.status not in FINISHED:
-            job.status, job.error, job.finished_at = "failed", message[:2000], _now()
+        s.execute(
+            update(Job)
+            .where(Job.id == job_id, Job.status.in_(ACTIVE))
+            .values(status="failed", error=message[:2000], finished_at=_now())
+        )
 
 
 def cancel_job(s: Session, job: Job) -> list[str]:
     """Mark the job cancelled; return the task ids of shards that have not run."""
-    if job.status in FINISHED:
+    done = s.execute(
+        update(Job)
+        .where(Job.id == job.id, Job.status.in_(ACTIVE))
+        .values(status="cancelled", finished_at=_now())
+    )
+    s.refresh(job)
+    if done.rowcount != 1:
         return []
-    job.status, job.finished_at = "cancelled", _now()
     return [sh.task_id for sh in job.shards if sh.status != "done" and sh.task_id]
 
 

@@ -237,3 +237,30 @@ def test_clients_see_only_the_documented_statuses(sqlite_url):
         assert c.get(f"/v1/jobs/{jid}").json()["status"] == "running"
         assert c.get("/v1/jobs", params={"status": "running"}).json()["total"] == 1
         assert c.get("/v1/jobs", params={"status": "reducing"}).status_code == 422
+
+
+def test_a_job_cancelled_while_its_last_shard_computes_stays_cancelled(sqlite_url, monkeypatch):
+    import services.jobs as jobs
+    from services.db import session_scope
+    from services.migrate import upgrade
+    from services.models import Job
+    from services.schemas import JobIn
+
+    upgrade(sqlite_url)
+    with session_scope(sqlite_url) as s:
+        job = jobs.create_job(s, JobIn.model_validate({**SMALL, "samples": 1000}), None, 65536)
+        jid = job.id
+    real = jobs.compute_shard
+
+    def compute_then_cancel(*args, **kwargs):
+        out = real(*args, **kwargs)
+        with session_scope(sqlite_url) as s:  # the user cancels while the shard computes
+            jobs.cancel_job(s, s.get(Job, jid))
+        return out
+
+    monkeypatch.setattr(jobs, "compute_shard", compute_then_cancel)
+    assert jobs.run_shard(sqlite_url, jid, 0) is False  # the last shard claims no reduction
+    jobs.reduce_job(sqlite_url, jid)
+    with session_scope(sqlite_url) as s:
+        job = s.get(Job, jid)
+        assert job.status == "cancelled" and job.result is None

@@ -13,7 +13,7 @@ from sqlalchemy.orm import Session
 
 from pidpole_core.pipeline import POINT_COLUMNS
 from services.jobs import JobError, cancel_job, create_job, fail_job, job_points
-from services.models import Job
+from services.models import ACTIVE, Job
 from services.schemas import (
     JobIn,
     JobOut,
@@ -29,8 +29,6 @@ from services.settings import Settings
 from ..deps import AUTH_RESPONSES, get_dispatcher, get_owner, get_session, get_settings
 
 router = APIRouter(prefix="/v1/jobs", tags=["jobs"], responses=AUTH_RESPONSES)
-
-ACTIVE = ("queued", "running", "reducing")
 
 
 def _out(job: Job) -> JobOut:
