@@ -42,7 +42,6 @@ MEASURE_KEYS = (
     "ISE_ld",
     "ITAE_ld",
 )
-_NORM_KEYS = tuple(k for k in MEASURE_KEYS if k not in ("Gm", "Pm", "wgc", "u_kick"))
 
 
 @dataclass(frozen=True)

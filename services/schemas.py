@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from datetime import datetime
 from typing import Annotated, Any, Literal
 
@@ -211,7 +210,3 @@ class PlantOut(BaseModel):
     L: float
     T: float
     zeta: float
-
-
-def finite_or_none(x: float) -> float | None:
-    return x if math.isfinite(x) else None
