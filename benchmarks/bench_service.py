@@ -7,8 +7,9 @@ a private database number and queue names; SQLite in a temporary directory).
    median and p99, while no worker consumes (submission = insert + publish);
 2. a large job (default 1e7 samples) with a worker of concurrency 1 and of concurrency 2:
    wall time from submission to success, and the speedup;
-3. overhead: wall time with one worker process minus the in-process ``design`` of the same
-   job (measured in the same run), per job and per shard, against the cost of 1e5 samples.
+3. overhead: wall time with one (warm) worker process minus the in-process ``design`` of the
+   same job (measured in the same run), per job and per shard, against the cost of 1e5
+   samples.
 """
 
 from __future__ import annotations
@@ -121,6 +122,9 @@ def main(argv=None) -> int:
         for conc in (1, 2):
             worker = Worker(service_env(**settings), concurrency=conc).start()
             try:
+                # a warm worker, as in production: its children have finished importing
+                for _ in range(conc):
+                    _run_job(base, {**body, "samples": 65536})
                 walls[conc], job = _run_job(base, body)
             finally:
                 worker.stop()
