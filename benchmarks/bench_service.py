@@ -21,7 +21,6 @@ import os
 import statistics
 import sys
 import tempfile
-import threading
 import time
 import uuid
 from pathlib import Path
@@ -30,8 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 import httpx
 import redis
-import uvicorn
-from service_fixtures import Worker, free_port, service_env
+from service_fixtures import Worker, serve_live, service_env
 
 from api.main import create_app
 from pidpole_core import design, test_bench
@@ -39,22 +37,7 @@ from services.settings import Settings
 
 
 def _serve(settings: Settings):
-    port = free_port()
-    server = uvicorn.Server(
-        uvicorn.Config(
-            create_app(settings, migrate=True), host="127.0.0.1", port=port, log_level="error"
-        )
-    )
-    thread = threading.Thread(target=server.run, daemon=True)
-    thread.start()
-    base = f"http://127.0.0.1:{port}"
-    for _ in range(200):
-        try:
-            httpx.get(f"{base}/healthz", timeout=1)
-            break
-        except httpx.HTTPError:
-            time.sleep(0.05)
-    return server, thread, base
+    return serve_live(create_app(settings, migrate=True))
 
 
 async def _burst(base: str, n: int, concurrency: int) -> list[float]:

@@ -185,3 +185,29 @@ def database_url(request, tmp_path):
     with engine.connect() as conn:
         conn.execute(text(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)'))
     engine.dispose()
+
+
+def serve_live(app, timeout: float = 20.0):
+    """Run ``app`` under uvicorn on a free loopback port in a thread, until /healthz answers.
+
+    Returns ``(server, thread, base_url)``; stop with ``server.should_exit = True`` and
+    ``thread.join()``.
+    """
+    import threading
+
+    import httpx
+    import uvicorn
+
+    port = free_port()
+    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="error"))
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    base = f"http://127.0.0.1:{port}"
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        try:
+            httpx.get(f"{base}/healthz", timeout=1)
+            break
+        except httpx.HTTPError:
+            time.sleep(0.05)
+    return server, thread, base

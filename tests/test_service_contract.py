@@ -6,11 +6,9 @@ import os
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 from pathlib import Path
 
-import httpx
 import pytest
 import schemathesis
 from fastapi.testclient import TestClient
@@ -23,7 +21,7 @@ from schemathesis.specs.openapi.checks import (
     response_schema_conformance,
     status_code_conformance,
 )
-from service_fixtures import free_port
+from service_fixtures import serve_live
 
 from api.main import create_app
 from services.settings import Settings
@@ -107,26 +105,15 @@ def test_generated_client_submits_polls_and_reads_a_result(tmp_path):
         sys.path.remove(str(out.parent))
     assert pkg is not None
     # a live server on a free loopback port (embedded jobs, its own database)
-    import uvicorn
-
-    port = free_port()
     live = create_app(
         Settings(
             database_url=f"sqlite:///{tmp_path / 'live.db'}", broker_url="", shard_samples=65536
         ),
         migrate=True,
     )
-    server = uvicorn.Server(uvicorn.Config(live, host="127.0.0.1", port=port, log_level="error"))
-    thread = threading.Thread(target=server.run, daemon=True)
-    thread.start()
+    server, thread, base = serve_live(live)
     try:
-        for _ in range(100):
-            try:
-                httpx.get(f"http://127.0.0.1:{port}/healthz", timeout=1)
-                break
-            except httpx.HTTPError:
-                time.sleep(0.1)
-        client = client_mod.Client(base_url=f"http://127.0.0.1:{port}")
+        client = client_mod.Client(base_url=base)
         body = models.JobIn.from_dict(
             {"plant": {"name": "G2"}, "samples": 100000, "seed": 5, "preset": "published"}
         )
