@@ -274,6 +274,58 @@ def _build_parser() -> argparse.ArgumentParser:
     wk.add_argument("--loglevel", default="INFO")
     wk.set_defaults(func=_cmd_worker)
 
+    st = sub.add_parser(
+        "study",
+        help="robust designs across plants: tuning rules, hypothesis tests, cost",
+        description="Design every plant (all pole types), then the study-level analysis: "
+        "robustness, tuning rules, MANOVA / Kruskal-Wallis / KS tests, correlation of the "
+        "measures and the cost study (method.md sections 12-15).",
+    )
+    st.add_argument(
+        "--plants",
+        type=_csv,
+        default=None,
+        help="comma-separated test-bench plants (default all nine, G1..G9)",
+    )
+    st.add_argument("--samples", type=int, default=100_000, help="samples per plant (100000)")
+    st.add_argument("--seed", type=int, default=0, help="random seed (0)")
+    st.add_argument(
+        "--preset",
+        choices=sorted(PRESETS),
+        default="published",
+        help="design box (published: the box the paper's numbers follow; default)",
+    )
+    st.add_argument(
+        "--pole-types",
+        type=_csv,
+        default=list(POLE_TYPES),
+        help="comma-separated subset of complex,real,mixed",
+    )
+    st.add_argument(
+        "--robustness-plants",
+        type=int,
+        default=1000,
+        help="perturbed plants per level in the robustness scan (1000)",
+    )
+    st.add_argument("--no-cost", action="store_true", help="skip the cost study")
+    st.add_argument("--report", metavar="DIR", help="write DIR/index.html (and DIR/study.json)")
+    _add_output_arguments(st)
+    st.set_defaults(func=_cmd_study)
+
+    ru = sub.add_parser(
+        "rule",
+        help="PID gains for a new plant from the tuning rules",
+        description="Gains from the tuning rules of a study: those of --study FILE (a "
+        "'pidpole study --json' document), or fitted now on the test bench.",
+    )
+    ru.add_argument("--pole-type", default="real", choices=POLE_TYPES, help="(real)")
+    _add_plant_arguments(ru)
+    ru.add_argument("--study", metavar="FILE", help="study JSON document with tuning_rules")
+    ru.add_argument("--samples", type=int, default=100_000, help="samples per bench plant")
+    ru.add_argument("--seed", type=int, default=0, help="random seed (0)")
+    _add_output_arguments(ru)
+    ru.set_defaults(func=_cmd_rule)
+
     mg = sub.add_parser("migrate", help="create or upgrade the database schema")
     mg.set_defaults(func=_cmd_migrate)
     return parser
@@ -521,6 +573,193 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     except OSError as exc:
         raise UsageError(f"cannot write {args.out}: {exc.strerror or exc}") from None
     print(path)
+    return 0
+
+
+def _step_bar(args: argparse.Namespace, total: int, desc: str):
+    bar = _progress_bar(args, desc, "step")
+    if bar is not None:
+        bar.total = total
+
+    def step(message: str) -> None:
+        if bar is not None:
+            bar.set_postfix_str(message)
+            bar.update(1)
+
+    return bar, step
+
+
+def _cmd_study(args: argparse.Namespace) -> int:
+    from .study import study
+
+    bench = test_bench()
+    plants = args.plants or list(bench)
+    unknown = [p for p in plants if p not in bench]
+    if unknown:
+        raise UsageError(f"unknown plants {', '.join(unknown)}; choose among {', '.join(bench)}")
+    if args.report:
+        _check_writable_dir(args.report)
+    bar, step = _step_bar(args, len(plants) + 5 + (1 if args.report else 0), "study")
+    try:
+        result = study(
+            plants,
+            args.samples,
+            args.seed,
+            preset=args.preset,
+            pole_types=args.pole_types,
+            robustness_plants=args.robustness_plants,
+            cost=not args.no_cost,
+            progress=step,
+        )
+        if args.report:
+            from .report import write_report
+
+            step("report")
+            path = write_report(result, args.report)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    finally:
+        if bar is not None:
+            bar.close()
+    doc = result.document
+    if args.json:
+        _print_json(doc)
+    else:
+        print(_format_study(doc))
+    if args.report:
+        print(f"pidpole: report written to {path}", file=sys.stderr)
+    return 0
+
+
+def _check_writable_dir(path: str) -> None:
+    import os
+    from pathlib import Path
+
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise UsageError(f"--report {path}: exists and is not a directory")
+    parent = p if p.exists() else p.parent
+    while not parent.exists():
+        parent = parent.parent
+    if not os.access(parent, os.W_OK):
+        raise UsageError(f"--report {path}: not writable")
+
+
+def _format_study(doc: dict) -> str:
+    lines = [
+        f"{'plant':6} {'poles':8} {'Kp':>9} {'Ki':>9} {'Kd':>9} {'Ms':>7} {'dmax':>5}",
+    ]
+    for name, d in doc["designs"].items():
+        for pt in d["pole_types"]:
+            r = d["robust"].get(pt)
+            if not r:
+                lines.append(f"{name:6} {pt:8} (no stabilising sample)")
+                continue
+            rob = (d["robustness"].get(pt) or {}).get("pade") or {}
+            lines.append(
+                f"{name:6} {pt:8} {_fmt(r['Kp']):>9} {_fmt(r['Ki']):>9} {_fmt(r['Kd']):>9} "
+                f"{_fmt(r['measures'].get('Ms')):>7} {_fmt(rob.get('max_allowable')):>5}"
+            )
+    lines.append("")
+    for pt, rules in doc["tuning_rules"].items():
+        for gain, r in rules.items():
+            if "error" in r:
+                lines.append(f"rule {pt:8} K*{gain}: {r['error']}")
+                continue
+            terms = " ".join(
+                f"{c:+.4g}*{t}" for t, c in zip(r["terms"], r["coefficients"], strict=True)
+            )
+            lines.append(f"rule {pt:8} K*{gain} = {terms}  (adj R2 {r['adj_r2']:.3f})")
+    tests = doc["tests"]
+    if "error" not in tests:
+        lines.append("")
+        pil = tests["manova"]["pillai"]
+        rep = tests["manova_repeated"]["group"]["pillai"]
+        lines.append(
+            f"MANOVA ({tests['groups']} groups, {tests['n']} points): Pillai {pil['value']:.4f} "
+            f"F({pil['df1']:.0f}, {pil['df2']:.0f}) = {pil['F']:.4g}, p = {pil['p']:.3g}"
+        )
+        lines.append(
+            f"repeated-measures group effect: Pillai {rep['value']:.4f} "
+            f"F({rep['df1']:.0f}, {rep['df2']:.0f}) = {rep['F']:.4g}, p = {rep['p']:.3g}"
+        )
+    flagged = doc["correlation"]["flagged"]
+    if flagged:
+        pairs = ", ".join(f"{f['a']}~{f['b']} ({f['r']:+.3f})" for f in flagged)
+        lines.append(f"correlated measures (|R| > {doc['correlation']['threshold']}): {pairs}")
+    return "\n".join(lines)
+
+
+def _cmd_rule(args: argparse.Namespace) -> int:
+    from .study import rules_from_document
+
+    plant = _plant_from_args(args)
+    if args.study:
+        try:
+            with open(args.study, encoding="utf-8") as fh:
+                doc = json.load(fh)
+            rules = rules_from_document(doc)
+            bench = dict(doc["plants"])
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise UsageError(f"--study {args.study}: not a study document ({exc})") from None
+        source = args.study
+    else:
+        from .rules import fit_tuning_rules
+
+        bar, step = _step_bar(args, 9, "bench designs")
+        try:
+            pairs, bench = [], {}
+            for name, p in test_bench().items():
+                step(name)
+                res = design(
+                    p, args.samples, args.seed, preset="published", pole_types=[args.pole_type]
+                )
+                bench[name] = p.to_dict()
+                if res.robust[args.pole_type] is not None:
+                    pairs.append((p, res.robust[args.pole_type]))
+            rules = {args.pole_type: fit_tuning_rules(pairs)}
+        except ValueError as exc:
+            raise UsageError(str(exc)) from None
+        finally:
+            if bar is not None:
+                bar.close()
+        source = f"test bench, {args.samples} samples, seed {args.seed}, preset published"
+    by_gain = rules.get(args.pole_type, {})
+    missing = [g for g in ("Kp", "Ki", "Kd") if g not in by_gain]
+    if missing:
+        raise UsageError(
+            f"the study has no tuning rule for {', '.join(missing)} of pole type {args.pole_type}"
+        )
+    gains = {g: by_gain[g](plant) for g in ("Kp", "Ki", "Kd")}
+    x = [b["L"] / b["T"] for b in bench.values()]
+    z = [b["zeta"] for b in bench.values()]
+    inside = min(x) <= plant.L / plant.T <= max(x) and min(z) <= plant.zeta <= max(z)
+    ev = evaluate(plant, (gains["Kp"], gains["Ki"], gains["Kd"]))
+    doc = {
+        "pole_type": args.pole_type,
+        "plant": plant.to_dict(),
+        "gains": gains,
+        "extrapolated": not inside,
+        "stable": ev.stable,
+        "measures": ev.measures,
+        "rules": {g: r.to_dict() for g, r in by_gain.items()},
+        "source": source,
+    }
+    if not inside:
+        print(
+            f"pidpole: warning: L/T = {plant.L / plant.T:.3g}, zeta = {plant.zeta:.3g} lie "
+            f"outside the plants the rule was fitted on (L/T {min(x):.3g}..{max(x):.3g}, "
+            f"zeta {min(z):.3g}..{max(z):.3g})",
+            file=sys.stderr,
+        )
+    if args.json:
+        _print_json(doc)
+    else:
+        print(
+            f"{args.pole_type} rule: Kp = {_fmt(gains['Kp'])}  Ki = {_fmt(gains['Ki'])}  "
+            f"Kd = {_fmt(gains['Kd'])}  ({'stable' if ev.stable else 'UNSTABLE'} loop, "
+            f"Ms = {_fmt(ev['Ms'])})"
+        )
     return 0
 
 

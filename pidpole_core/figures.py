@@ -9,7 +9,18 @@ import numpy as np
 
 from .plant import SOPTD
 
-__all__ = ["plot_contours", "plot_pole_zero", "plot_region", "plot_responses", "save"]
+__all__ = [
+    "plot_boxplots",
+    "plot_contours",
+    "plot_correlation",
+    "plot_cost",
+    "plot_distances",
+    "plot_pole_zero",
+    "plot_region",
+    "plot_regions",
+    "plot_responses",
+    "save",
+]
 
 FORMATS = (".png", ".svg")
 
@@ -30,7 +41,12 @@ def save(fig, path) -> Path:
 
 
 def plot_responses(
-    plant: SOPTD, controllers: Mapping[str, tuple], *, pade_order=None, t_end: float | None = None
+    plant: SOPTD,
+    controllers: Mapping[str, tuple],
+    *,
+    pade_order=None,
+    t_end: float | None = None,
+    steps_per_delay: int = 200,
 ):
     """Set-point and load-disturbance responses (y and u) of several controllers."""
     from .responses import default_horizon, responses
@@ -41,7 +57,9 @@ def plot_responses(
     horizon = t_end or default_horizon(plant, first)
     model = "exact delay" if pade_order is None else f"Padé {pade_order}"
     for name, gains in controllers.items():
-        r = responses(plant, gains, pade_order=pade_order, t_end=horizon)
+        r = responses(
+            plant, gains, pade_order=pade_order, t_end=horizon, steps_per_delay=steps_per_delay
+        )
         axes[0, 0].plot(r.t, r.setpoint_y, label=name)
         axes[1, 0].plot(r.t, r.setpoint_u, label=name)
         axes[0, 1].plot(r.t, r.disturbance_y, label=name)
@@ -140,4 +158,118 @@ def plot_contours(iso: Mapping, measure: str = "Ms"):
         ax.set_ylabel(pair["y"])
         ax.set_title(f"{measure} over ({key})")
     fig.suptitle(f"iso-performance, perturbation +-{100 * iso['d']:.0f} %")
+    return fig
+
+
+_PROJECTIONS = ((0, 1), (0, 2), (1, 2))
+_GAIN_NAMES = ("Kp", "Ki", "Kd")
+
+
+def _thin(points: np.ndarray, limit: int = 5000) -> np.ndarray:
+    return points if len(points) <= limit else points[:: len(points) // limit + 1]
+
+
+def plot_regions(points: Mapping[str, np.ndarray], robust: Mapping[str, Mapping], title: str):
+    """Stable sets of several designs (one row each): the three 2-D gain projections, the
+    robust centroid starred."""
+    rows = [k for k, v in points.items() if len(v)]
+    fig = _figure(11, 3.0 * max(len(rows), 1))
+    axes = np.atleast_2d(fig.subplots(max(len(rows), 1), 3, squeeze=False))
+    for r, key in enumerate(rows):
+        gains = np.asarray(points[key])[:, 3:6]
+        shown = _thin(gains)
+        centre = robust.get(key)
+        for c, (a, b) in enumerate(_PROJECTIONS):
+            ax = axes[r, c]
+            ax.scatter(shown[:, a], shown[:, b], s=1, alpha=0.3)
+            if centre:
+                g = (centre["Kp"], centre["Ki"], centre["Kd"])
+                ax.scatter([g[a]], [g[b]], color="red", s=80, marker="*")
+            ax.set_xlabel(_GAIN_NAMES[a])
+            ax.set_ylabel(_GAIN_NAMES[b])
+            ax.set_title(f"{key}: {len(gains)} stable", fontsize="small")
+            ax.grid(alpha=0.3)
+    fig.suptitle(title)
+    return fig
+
+
+def plot_distances(points: Mapping[str, np.ndarray], robust: Mapping[str, Mapping], title: str):
+    """Histograms of the Euclidean distance of each stable gain triple to its centroid."""
+    fig = _figure(6, 4)
+    ax = fig.subplots()
+    for key, pts in points.items():
+        centre = robust.get(key)
+        if not len(pts) or not centre:
+            continue
+        g = np.array([centre["Kp"], centre["Ki"], centre["Kd"]])
+        dist = np.sqrt(np.sum((np.asarray(pts)[:, 3:6] - g) ** 2, axis=1))
+        ax.hist(dist, bins=40, histtype="step", density=True, label=f"{key} (n = {len(dist)})")
+    ax.set_xlabel("distance to the centroid in (Kp, Ki, Kd)")
+    ax.set_ylabel("density")
+    ax.legend(fontsize="small")
+    ax.set_title(title)
+    return fig
+
+
+def plot_boxplots(groups: Mapping[str, np.ndarray], variables, columns):
+    """Box plots of each variable per group (``groups`` label -> rows of points)."""
+    labels = list(groups)
+    ncols = 3
+    nrows = -(-len(variables) // ncols)
+    fig = _figure(15, 3.6 * nrows)
+    axes = np.atleast_2d(fig.subplots(nrows, ncols, squeeze=False)).ravel()
+    for ax, var, col in zip(axes, variables, columns, strict=False):
+        ax.boxplot([np.asarray(groups[k])[:, col] for k in labels], showfliers=False)
+        ax.set_xticks(range(1, len(labels) + 1), labels, rotation=90, fontsize=6)
+        ax.set_title(var)
+        ax.grid(alpha=0.3, axis="y")
+    for ax in axes[len(variables) :]:
+        ax.set_visible(False)
+    fig.suptitle("stable points per group (plant/pole type), outliers not drawn")
+    return fig
+
+
+def plot_correlation(matrix, names, title: str = "correlation of the measures"):
+    """Heat map of a correlation matrix with the coefficients written in."""
+    R = np.array([[np.nan if v is None else v for v in row] for row in matrix], dtype=float)
+    fig = _figure(8, 7)
+    ax = fig.subplots()
+    im = ax.imshow(R, vmin=-1, vmax=1, cmap="RdBu_r")
+    ax.set_xticks(range(len(names)), names, rotation=90)
+    ax.set_yticks(range(len(names)), names)
+    for i in range(len(names)):
+        for j in range(len(names)):
+            if np.isfinite(R[i, j]):
+                ax.text(j, i, f"{R[i, j]:.2f}", ha="center", va="center", fontsize=6)
+    fig.colorbar(im, ax=ax)
+    ax.set_title(title)
+    return fig
+
+
+def plot_cost(cost: Mapping):
+    """§15: sampling time and volume fraction versus samples, k-means time versus points."""
+    fig = _figure(15, 4.2)
+    ax1, ax2, ax3 = fig.subplots(1, 3)
+    n = [c["samples"] for c in cost["sampling"]]
+    ax1.loglog(n, [c["seconds"] for c in cost["sampling"]], "o-")
+    ax1.set_xlabel("samples")
+    ax1.set_ylabel("seconds")
+    ax1.set_title(f"sampling ({cost['designs_per_sample']} designs, {cost['plant']})")
+    sizes = cost["volume_fraction"]["samples"]
+    for name, by_type in cost["volume_fraction"]["fraction"].items():
+        for pt, frac in by_type.items():
+            ax2.semilogx(sizes, frac, marker=".", lw=0.8, label=f"{name}/{pt}")
+    ax2.set_xlabel("samples")
+    ax2.set_ylabel("volume fraction")
+    ax2.set_title("convergence of the volume fraction")
+    if len(cost["volume_fraction"]["fraction"]) <= 3:
+        ax2.legend(fontsize="small")
+    if cost["kmeans"]:
+        pts = [c["points"] for c in cost["kmeans"]]
+        ax3.loglog(pts, [c["seconds"] for c in cost["kmeans"]], "o-")
+    ax3.set_xlabel("points")
+    ax3.set_ylabel("seconds")
+    ax3.set_title("k-means (k = 1, 10 restarts)")
+    for ax in (ax1, ax2, ax3):
+        ax.grid(alpha=0.3, which="both")
     return fig

@@ -15,12 +15,19 @@ import numpy as np
 
 from .delay import exact_stable_params
 from .gains import _polymul
-from .measures import PAPER_MEASURES, evaluate
+from .lti import hinf_norm, realise
+from .measures import PAPER_MEASURES, evaluate, loop_polynomials
 from .pade import pade_polynomials
 from .plant import SOPTD
-from .stability import _routh_columns
+from .stability import _routh_columns, routh_hurwitz
 
-__all__ = ["DEFAULT_LEVELS", "iso_performance", "max_allowable_perturbation", "perturbed_plants"]
+__all__ = [
+    "DEFAULT_LEVELS",
+    "iso_peaks",
+    "iso_performance",
+    "max_allowable_perturbation",
+    "perturbed_plants",
+]
 
 #: 5 % steps; d = 1 would allow T = 0 or zeta = 0.
 DEFAULT_LEVELS = tuple(round(0.05 * k, 2) for k in range(1, 20))
@@ -108,6 +115,26 @@ def max_allowable_perturbation(
     return result
 
 
+def _iso_grid(plant: SOPTD, d: float, n: int, pairs, cell, keys) -> dict:
+    if not (0 < d < 1):
+        raise ValueError("d must lie in (0, 1)")
+    out = {"d": float(d), "n": int(n), "pairs": {}}
+    nominal = {"L": plant.L, "T": plant.T, "zeta": plant.zeta}
+    for a, b in pairs:
+        xa = np.linspace(nominal[a] * (1 - d), nominal[a] * (1 + d), n)
+        xb = np.linspace(nominal[b] * (1 - d), nominal[b] * (1 + d), n)
+        grids = {m: np.empty((n, n)) for m in (*keys, "stable")}
+        for i, va in enumerate(xa):
+            for j, vb in enumerate(xb):
+                params = dict(nominal)
+                params[a], params[b] = va, vb
+                values = cell(SOPTD(plant.K, params["L"], params["T"], params["zeta"]))
+                for m in (*keys, "stable"):
+                    grids[m][j, i] = values[m]
+        out["pairs"][f"{a},{b}"] = {a: xa, b: xb, "x": a, "y": b, "grids": grids}
+    return out
+
+
 def iso_performance(
     plant: SOPTD,
     gains,
@@ -122,22 +149,34 @@ def iso_performance(
     For each pair, the two parameters sweep ``[p (1 - d), p (1 + d)]`` with the third at its
     nominal value. Unstable grid points hold ``inf`` norms (see :func:`evaluate`).
     """
-    if not (0 < d < 1):
-        raise ValueError("d must lie in (0, 1)")
-    out = {"d": float(d), "n": int(n), "pairs": {}}
-    nominal = {"L": plant.L, "T": plant.T, "zeta": plant.zeta}
-    for a, b in pairs:
-        xa = np.linspace(nominal[a] * (1 - d), nominal[a] * (1 + d), n)
-        xb = np.linspace(nominal[b] * (1 - d), nominal[b] * (1 + d), n)
-        grids = {m: np.empty((n, n)) for m in (*ISO_MEASURES, "stable")}
-        for i, va in enumerate(xa):
-            for j, vb in enumerate(xb):
-                params = dict(nominal)
-                params[a], params[b] = va, vb
-                p = SOPTD(plant.K, params["L"], params["T"], params["zeta"])
-                ev = evaluate(p, gains, pade_order=pade_order, exact=False)
-                for m in ISO_MEASURES:
-                    grids[m][j, i] = ev[m]
-                grids["stable"][j, i] = ev.stable
-        out["pairs"][f"{a},{b}"] = {a: xa, b: xb, "x": a, "y": b, "grids": grids}
-    return out
+
+    def cell(p: SOPTD) -> dict:
+        ev = evaluate(p, gains, pade_order=pade_order, exact=False)
+        return {**{m: ev[m] for m in ISO_MEASURES}, "stable": ev.stable}
+
+    return _iso_grid(plant, d, n, pairs, cell, ISO_MEASURES)
+
+
+def iso_peaks(
+    plant: SOPTD,
+    gains,
+    *,
+    d: float = 0.5,
+    n: int = 11,
+    pairs=PAIRS,
+    pade_order: int = 3,
+) -> dict:
+    """Like :func:`iso_performance` for the sensitivity peaks ``Ms`` and ``Mt`` only
+    (about 15x cheaper: no H2 norms, margins or time responses)."""
+
+    def cell(p: SOPTD) -> dict:
+        loop = loop_polynomials(p, gains, pade_order)
+        delta = loop.delta
+        stable = bool(routh_hurwitz(delta, ascending=False)) and gains[1] * p.K != 0
+        if not stable:
+            return {"Ms": math.inf, "Mt": math.inf, "stable": False}
+        ms = hinf_norm(realise(loop.den, delta))[0]
+        mt = hinf_norm(realise(loop.num, delta))[0]
+        return {"Ms": ms, "Mt": mt, "stable": True}
+
+    return _iso_grid(plant, d, n, pairs, cell, ("Ms", "Mt"))

@@ -299,3 +299,62 @@ def test_new_commands_bad_input_exit_2(args, fragment):
     assert out.returncode == 2, out.stderr
     lines = out.stderr.strip().splitlines()
     assert len(lines) == 1 and fragment in lines[0], out.stderr
+
+
+def test_study_json_and_rule_from_it(tmp_path):
+    out = run(
+        "study", "--plants", "G2,G4,G5,G7,G9", "--samples", "5000", "--seed", "4",
+        "--robustness-plants", "50", "--no-cost", "--json",
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    doc = json.loads(out.stdout)
+    assert {"plants", "designs", "tuning_rules", "tests", "correlation", "cost"} <= set(doc)
+    assert doc["cost"] is None
+    assert set(doc["tests"]["manova_repeated"]) == {"intercept", "group"}
+    path = tmp_path / "study.json"
+    path.write_text(out.stdout)
+    rule = run(
+        "rule", "--study", str(path), "--pole-type", "real",
+        "--K", "1", "--L", "0.9", "--T", "1", "--zeta-ol", "1", "--json",
+    )  # fmt: skip
+    assert rule.returncode == 0, rule.stderr
+    got = json.loads(rule.stdout)
+    # the gains are the rule's polynomials over K at x = L/T = 0.9, z = 1
+    from pidpole_core.rules import TERMS
+
+    for gain, r in doc["tuning_rules"]["real"].items():
+        poly = sum(
+            c * float(TERMS[t](0.9, 1.0))
+            for t, c in zip(r["terms"], r["coefficients"], strict=True)
+        )
+        assert got["gains"][gain] == pytest.approx(poly / 1.0)
+    assert got["extrapolated"] is False
+    assert isinstance(got["stable"], bool)
+
+
+def test_study_report_and_table(tmp_path):
+    out = run(
+        "study", "--plants", "G2,G5", "--samples", "3000", "--robustness-plants", "20",
+        "--no-cost", "--report", str(tmp_path / "rep"),
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    assert "MANOVA" in out.stdout and "G5" in out.stdout
+    assert (tmp_path / "rep" / "index.html").stat().st_size > 10_000
+
+
+@pytest.mark.parametrize(
+    ("args", "fragment"),
+    [
+        (["study", "--plants", "G1,G99"], "unknown plants"),
+        (["study", "--samples", "0"], "samples"),
+        (["study", "--report", "/etc/passwd"], "not a directory"),
+        (["rule", "--plant", "G1", "--study", "/nonexistent.json"], "not a study document"),
+        (["rule", "--K", "1"], "missing"),
+        (["rule", "--plant", "G1", "--pole-type", "round"], "invalid choice"),
+    ],
+)
+def test_study_and_rule_bad_input_exit_2(args, fragment):
+    out = run(*args)
+    assert out.returncode == 2, out.stderr
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and fragment in lines[0], out.stderr

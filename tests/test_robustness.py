@@ -71,3 +71,14 @@ def test_bad_arguments():
         max_allowable_perturbation(g, (1, np.inf, 1))
     with pytest.raises(ValueError):
         iso_performance(g, (1, 1, 1), d=1.5)
+
+
+def test_iso_peaks_equal_the_full_iso_grids():
+    from pidpole_core.robustness import iso_peaks
+
+    plant = test_bench()["G5"]
+    full = iso_performance(plant, (0.6, 0.35, 0.3), d=0.6, n=3)
+    fast = iso_peaks(plant, (0.6, 0.35, 0.3), d=0.6, n=3)
+    for key, pair in full["pairs"].items():
+        for m in ("Ms", "Mt", "stable"):
+            np.testing.assert_array_equal(fast["pairs"][key]["grids"][m], pair["grids"][m])
