@@ -14,7 +14,7 @@ from pidpole_core import __version__
 from services.migrate import upgrade
 from services.settings import Settings, get_settings
 
-from .routes import evaluate, health, jobs, plants
+from .routes import evaluate, health, jobs, plants, studies
 
 log = logging.getLogger("pidpole.api")
 
@@ -91,6 +91,6 @@ def create_app(settings: Settings | None = None, *, migrate: bool | None = None)
             status_code=exc.status_code, content={"detail": exc.detail}, headers=headers
         )
 
-    for router in (jobs.router, plants.router, evaluate.router, health.router):
+    for router in (jobs.router, studies.router, plants.router, evaluate.router, health.router):
         app.include_router(router)
     return app

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
+from contextvars import ContextVar
 from pathlib import Path
 
 import numpy as np
@@ -25,10 +26,19 @@ __all__ = [
 FORMATS = (".png", ".svg")
 
 
+#: Layout engine of new figures (per thread). The report sets None (fixed margins):
+#: constrained layout is about 40 % of the drawing time of its multi-panel figures.
+LAYOUT: ContextVar[str | None] = ContextVar("pidpole_figure_layout", default="constrained")
+
+
 def _figure(width: float, height: float):
     from matplotlib.figure import Figure
 
-    return Figure(figsize=(width, height), layout="constrained")
+    layout = LAYOUT.get()
+    fig = Figure(figsize=(width, height), layout=layout)
+    if layout is None:
+        fig.subplots_adjust(left=0.08, right=0.96, bottom=0.12, top=0.88, wspace=0.35, hspace=0.6)
+    return fig
 
 
 def save(fig, path) -> Path:
@@ -170,26 +180,29 @@ def _thin(points: np.ndarray, limit: int = 5000) -> np.ndarray:
 
 
 def plot_regions(points: Mapping[str, np.ndarray], robust: Mapping[str, Mapping], title: str):
-    """Stable sets of several designs (one row each): the three 2-D gain projections, the
-    robust centroid starred."""
-    rows = [k for k, v in points.items() if len(v)]
-    fig = _figure(11, 3.0 * max(len(rows), 1))
-    axes = np.atleast_2d(fig.subplots(max(len(rows), 1), 3, squeeze=False))
-    for r, key in enumerate(rows):
-        gains = np.asarray(points[key])[:, 3:6]
-        shown = _thin(gains)
+    """Stable sets of several designs overlaid in the three 2-D gain projections, each robust
+    centroid starred in its design's colour."""
+    fig = _figure(13, 4.2)
+    axes = fig.subplots(1, 3)
+    for k, (key, pts) in enumerate(points.items()):
+        if not len(pts):
+            continue
+        gains = np.asarray(pts)[:, 3:6]
+        shown = _thin(gains, 3000)
+        color = f"C{k}"
         centre = robust.get(key)
-        for c, (a, b) in enumerate(_PROJECTIONS):
-            ax = axes[r, c]
-            ax.scatter(shown[:, a], shown[:, b], s=1, alpha=0.3)
+        for ax, (a, b) in zip(axes, _PROJECTIONS, strict=True):
+            ax.scatter(shown[:, a], shown[:, b], s=2, alpha=0.35, color=color,
+                       label=f"{key} ({len(gains)} stable)")  # fmt: skip
             if centre:
                 g = (centre["Kp"], centre["Ki"], centre["Kd"])
-                ax.scatter([g[a]], [g[b]], color="red", s=80, marker="*")
-            ax.set_xlabel(_GAIN_NAMES[a])
-            ax.set_ylabel(_GAIN_NAMES[b])
-            ax.set_title(f"{key}: {len(gains)} stable", fontsize="small")
-            ax.grid(alpha=0.3)
-    fig.suptitle(title)
+                ax.scatter([g[a]], [g[b]], color=color, edgecolors="k", s=140, marker="*")
+    for ax, (a, b) in zip(axes, _PROJECTIONS, strict=True):
+        ax.set_xlabel(_GAIN_NAMES[a])
+        ax.set_ylabel(_GAIN_NAMES[b])
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize="small", markerscale=3)
+    fig.suptitle(f"{title} (stars: robust centroids)")
     return fig
 
 

@@ -185,6 +185,16 @@ def render_report(
     progress: Callable[[str], None] | None = None,
 ) -> str:
     """HTML of a :class:`~pidpole_core.study.StudyResult` (figures need its designs)."""
+    from .figures import LAYOUT
+
+    token = LAYOUT.set(None)  # fixed margins: constrained layout is ~40 % of the drawing
+    try:
+        return _render(result, figures=figures, contour_grid=contour_grid, progress=progress)
+    finally:
+        LAYOUT.reset(token)
+
+
+def _render(result, *, figures: bool, contour_grid: int, progress) -> str:
     from .figures import (
         plot_boxplots,
         plot_contours,
@@ -265,7 +275,7 @@ def render_report(
             say(f"figures: {name}")
             d = doc["designs"][name]
             plant = plants[name]
-            body.append(f"<h2>{html.escape(name)}: {html.escape(str(plant))}</h2>")
+            body.append(f"<h2>{html.escape(str(plant))}</h2>")
             pts = {
                 pt: res.stable_points(pt)
                 for pt in res.config.pole_types
@@ -288,12 +298,12 @@ def render_report(
                 )
             )
             gains = {pt: (r["Kp"], r["Ki"], r["Kd"]) for pt, r in robust.items()}
-            # 40 steps per dead time: ample for a figure (second-order accurate)
-            fig = plot_responses(plant, gains, steps_per_delay=40)
+            # 25 steps per dead time: ample for a figure (the scheme is second-order accurate)
+            fig = plot_responses(plant, gains, steps_per_delay=25)
             body.append(_img(fig, f"{name} responses"))
             main = "real" if "real" in gains else next(iter(gains))
             body.append(_img(plot_pole_zero(plant, gains[main]), f"{name} pole-zero map"))
-            iso = iso_peaks(plant, gains[main], d=0.5, n=contour_grid)
+            iso = iso_peaks(plant, gains[main], d=0.5, n=contour_grid, measures=("Ms",))
             fig = plot_contours(iso, "Ms")
             fig.suptitle(f"{name}, {main} poles: Ms under perturbation ±50 %")
             body.append(_img(fig, f"{name} iso-performance contours"))

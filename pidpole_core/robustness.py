@@ -165,18 +165,22 @@ def iso_peaks(
     n: int = 11,
     pairs=PAIRS,
     pade_order: int = 3,
+    measures=("Ms", "Mt"),
 ) -> dict:
-    """Like :func:`iso_performance` for the sensitivity peaks ``Ms`` and ``Mt`` only
-    (about 15x cheaper: no H2 norms, margins or time responses)."""
+    """Like :func:`iso_performance` for the sensitivity peaks ``Ms`` and/or ``Mt`` only
+    (several times cheaper: no H2 norms, margins or time responses)."""
+    measures = tuple(measures)
+    if not measures or any(m not in ("Ms", "Mt") for m in measures):
+        raise ValueError("measures must name Ms and/or Mt")
 
     def cell(p: SOPTD) -> dict:
         loop = loop_polynomials(p, gains, pade_order)
         delta = loop.delta
         stable = bool(routh_hurwitz(delta, ascending=False)) and gains[1] * p.K != 0
-        if not stable:
-            return {"Ms": math.inf, "Mt": math.inf, "stable": False}
-        ms = hinf_norm(realise(loop.den, delta))[0]
-        mt = hinf_norm(realise(loop.num, delta))[0]
-        return {"Ms": ms, "Mt": mt, "stable": True}
+        out: dict = {"stable": stable}
+        for m in measures:
+            num = loop.den if m == "Ms" else loop.num  # S = den / Delta, T = num / Delta
+            out[m] = hinf_norm(realise(num, delta))[0] if stable else math.inf
+        return out
 
-    return _iso_grid(plant, d, n, pairs, cell, ("Ms", "Mt"))
+    return _iso_grid(plant, d, n, pairs, cell, measures)

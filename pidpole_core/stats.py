@@ -184,14 +184,18 @@ def manova_oneway(Y, groups, names: Sequence[str] | None = None) -> dict:
     """One-way MANOVA across groups with statsmodels: ``{stat: {value, F, df1, df2, p}}``."""
     import pandas as pd
     from statsmodels.multivariate.manova import MANOVA
+    from threadpoolctl import threadpool_limits
 
     Y, labels, codes = _check(Y, groups)
     names = list(names) if names is not None else [f"y{i}" for i in range(Y.shape[1])]
     exog = pd.get_dummies(pd.Categorical(codes), prefix="g", drop_first=True, dtype=float)
     exog.insert(0, "Intercept", 1.0)
-    fit = MANOVA(pd.DataFrame(Y, columns=names), exog)
     L = np.hstack([np.zeros((labels.size - 1, 1)), np.eye(labels.size - 1)])
-    table = fit.mv_test([("group", L)]).results["group"]["stat"]
+    # one BLAS thread: a multi-threaded reduction rounds differently from run to run, and the
+    # same study must give the same document in-process and on a worker
+    with threadpool_limits(1):
+        fit = MANOVA(pd.DataFrame(Y, columns=names), exog)
+        table = fit.mv_test([("group", L)]).results["group"]["stat"]
     return {
         key: {
             "value": float(table.loc[sm, "Value"]),

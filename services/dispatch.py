@@ -7,6 +7,7 @@ import logging
 from concurrent.futures import Future, ThreadPoolExecutor
 
 from .jobs import execute_reduce, execute_shard, pending
+from .studies import execute_study_reduce, job_finished_hook, pending_studies
 
 log = logging.getLogger("pidpole.dispatch")
 
@@ -20,6 +21,7 @@ class EmbeddedDispatcher:
         self.url = url
         self.pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="pidpole-job")
         self._futures: dict[tuple[str, int], Future] = {}
+        self._study_hook = job_finished_hook(url, self.submit_study_reduce)
 
     def _shard(self, job_id: str, index: int) -> None:
         try:
@@ -31,9 +33,21 @@ class EmbeddedDispatcher:
 
     def _reduce(self, job_id: str) -> None:
         try:
-            execute_reduce(self.url, job_id)
+            execute_reduce(self.url, job_id, on_finished=self._study_hook)
         except Exception:  # recorded on the job
             log.debug("job %s reduction raised", job_id, exc_info=True)
+
+    def _study(self, study_id: str) -> None:
+        try:
+            execute_study_reduce(self.url, study_id)
+        except Exception:  # recorded on the study
+            log.debug("study %s reduction raised", study_id, exc_info=True)
+
+    def submit_study_reduce(self, study_id: str) -> None:
+        try:
+            self.pool.submit(self._study, study_id)
+        except RuntimeError:  # shutting down: resumed at the next start
+            log.info("study %s: reduction deferred to the next start", study_id)
 
     def submit_shards(self, job_id: str, indices: list[int]) -> dict[int, str | None]:
         for i in indices:
@@ -62,6 +76,9 @@ class EmbeddedDispatcher:
                 self.submit_reduce(job_id)
             else:
                 self.submit_shards(job_id, todo)
+            count += 1
+        for study_id in pending_studies(self.url):
+            self.submit_study_reduce(study_id)
             count += 1
         if count:
             log.info("resumed %d unfinished job(s)", count)

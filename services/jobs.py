@@ -31,7 +31,7 @@ from pidpole_core.sampling import BLOCK_SIZE, PRESETS, n_blocks
 from pidpole_core.serialize import jsonable
 
 from .db import session_scope
-from .models import ACTIVE, FINISHED, Job, Result, Shard
+from .models import ACTIVE, FINISHED, Job, Result, Shard, Study
 from .schemas import JobIn
 
 log = logging.getLogger("pidpole.jobs")
@@ -240,13 +240,28 @@ def reduce_job(url: str, job_id: str) -> None:
         log.info("job %s: result already stored", job_id)
 
 
+def _fail_study_of(s: Session, job: Job, why: str) -> None:
+    # a study cannot succeed without every one of its designs
+    if job.study_id is not None:
+        s.execute(
+            update(Study)
+            .where(Study.id == job.study_id, Study.status.in_(ACTIVE))
+            .values(
+                status="failed", error=f"plant {job.study_plant}: {why}"[:2000], finished_at=_now()
+            )
+        )
+
+
 def fail_job(url: str, job_id: str, message: str) -> None:
     with session_scope(url) as s:
-        s.execute(
+        failed = s.execute(
             update(Job)
             .where(Job.id == job_id, Job.status.in_(ACTIVE))
             .values(status="failed", error=message[:2000], finished_at=_now())
         )
+        job = s.get(Job, job_id)
+        if failed.rowcount == 1 and job is not None:
+            _fail_study_of(s, job, message)
 
 
 def cancel_job(s: Session, job: Job) -> list[str]:
@@ -259,6 +274,7 @@ def cancel_job(s: Session, job: Job) -> list[str]:
     s.refresh(job)
     if done.rowcount != 1:
         return []
+    _fail_study_of(s, job, "its design job was cancelled")
     return [sh.task_id for sh in job.shards if sh.status != "done" and sh.task_id]
 
 
@@ -311,8 +327,17 @@ def execute_shard(
         dispatch_reduce(job_id)
 
 
-def execute_reduce(url: str, job_id: str, transient: tuple[type[BaseException], ...] = ()) -> None:
-    """Run the reduction; record a deterministic error on the job."""
+def execute_reduce(
+    url: str,
+    job_id: str,
+    transient: tuple[type[BaseException], ...] = (),
+    on_finished: Callable[[str], None] | None = None,
+) -> None:
+    """Run the reduction; record a deterministic error on the job.
+
+    ``on_finished(job_id)`` runs after the result is stored (also on a redelivery that finds
+    it stored): the study hook that dispatches a study's reduction.
+    """
     try:
         reduce_job(url, job_id)
     except transient:
@@ -321,3 +346,5 @@ def execute_reduce(url: str, job_id: str, transient: tuple[type[BaseException], 
         log.exception("job %s reduction failed", job_id)
         fail_job(url, job_id, f"reduce: {type(exc).__name__}: {exc}")
         raise
+    if on_finished is not None:
+        on_finished(job_id)

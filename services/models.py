@@ -1,4 +1,5 @@
-"""Database models: jobs, their shards (with per-shard result blobs) and results."""
+"""Database models: jobs, their shards (with per-shard result blobs) and results; studies
+(a design job per plant, reduced together) and their results."""
 
 from __future__ import annotations
 
@@ -66,6 +67,11 @@ class Job(Base):
     created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=_now)
     started_at: Mapped[datetime | None] = mapped_column(UTCDateTime(), nullable=True)
     finished_at: Mapped[datetime | None] = mapped_column(UTCDateTime(), nullable=True)
+    # the study this job designs one plant of (None for a job submitted on its own)
+    study_id: Mapped[str | None] = mapped_column(
+        ForeignKey("studies.id", ondelete="CASCADE"), index=True, nullable=True
+    )
+    study_plant: Mapped[str | None] = mapped_column(String(64), nullable=True)
 
     shards: Mapped[list[Shard]] = relationship(
         back_populates="job", order_by="Shard.index", cascade="all, delete-orphan"
@@ -101,3 +107,36 @@ class Result(Base):
     created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=_now)
 
     job: Mapped[Job] = relationship(back_populates="result")
+
+
+class Study(Base):
+    __tablename__ = "studies"
+
+    id: Mapped[str] = mapped_column(String(32), primary_key=True, default=_new_id)
+    owner: Mapped[str | None] = mapped_column(String(64), index=True, nullable=True)
+    status: Mapped[str] = mapped_column(String(16), index=True, default="queued")
+    request: Mapped[dict] = mapped_column(JSON)
+    config: Mapped[dict] = mapped_column(JSON)  # StudyConfig fields + plant parameters
+    n_jobs: Mapped[int] = mapped_column(Integer)
+    error: Mapped[str | None] = mapped_column(Text, nullable=True)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=_now)
+    started_at: Mapped[datetime | None] = mapped_column(UTCDateTime(), nullable=True)
+    finished_at: Mapped[datetime | None] = mapped_column(UTCDateTime(), nullable=True)
+
+    jobs: Mapped[list[Job]] = relationship(order_by="Job.study_plant")
+    result: Mapped[StudyResult | None] = relationship(
+        back_populates="study", uselist=False, cascade="all, delete-orphan"
+    )
+
+
+class StudyResult(Base):
+    __tablename__ = "study_results"
+
+    study_id: Mapped[str] = mapped_column(
+        ForeignKey("studies.id", ondelete="CASCADE"), primary_key=True
+    )
+    document: Mapped[dict] = mapped_column(JSON)
+    report: Mapped[str | None] = mapped_column(Text, nullable=True)  # self-contained HTML
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=_now)
+
+    study: Mapped[Study] = relationship(back_populates="result")

@@ -210,3 +210,106 @@ class PlantOut(BaseModel):
     L: float
     T: float
     zeta: float
+
+
+class StudyIn(BaseModel):
+    """A study: robust designs of several plants, then tuning rules, tests and cost."""
+
+    model_config = ConfigDict(
+        extra="forbid",
+        strict=True,
+        allow_inf_nan=False,
+        json_schema_extra={
+            "examples": [
+                {"samples": 100000, "seed": 0},
+                {
+                    "plants": [
+                        {"name": "G2"},
+                        {"name": "G5"},
+                        {"K": 2, "L": 0.5, "T": 1, "zeta": 0.8},
+                    ],
+                    "samples": 20000,
+                },
+            ]
+        },
+    )
+
+    plants: list[PlantIn] = Field(
+        default_factory=lambda: [PlantIn(name=n) for n in _BENCH],
+        min_length=1,
+        max_length=100,
+        description="test-bench names or K, L, T, zeta (default: the nine bench plants); "
+        "unnamed plants are called P1, P2, ... in their order",
+    )
+    samples: int = Field(100_000, ge=1, description="Monte Carlo samples per plant")
+    seed: int = Field(0, ge=0, le=2**63 - 1, description="random seed (every plant)")
+    preset: Literal["stated", "published"] = Field(
+        "published", description="design box; published is the box the paper's numbers follow"
+    )
+    pole_types: list[PoleType] = Field(
+        default_factory=lambda: ["complex", "real", "mixed"], min_length=1
+    )
+    kp_from: list[KpName] = Field(default_factory=lambda: ["s1", "s2", "s3", "s4"], min_length=1)
+    formulas: Literal["derived", "printed"] = "derived"
+    pade_order: int = Field(3, ge=1, le=12)
+    robustness_plants: int = Field(
+        1000, ge=1, le=10_000, description="perturbed plants per level of the robustness scan"
+    )
+    cost: bool = Field(True, description="run the cost study (timings differ between runs)")
+    report: bool = Field(True, description="render the HTML report (GET .../report)")
+
+    @model_validator(mode="after")
+    def _consistent(self) -> StudyIn:
+        allowed = kp_expressions(self.pade_order)
+        bad = [k for k in self.kp_from if k not in allowed]
+        if bad:
+            raise ValueError(f"kp_from: unknown {bad}; allowed at this pade_order: {allowed}")
+        if self.formulas == "printed" and self.pade_order != 3:
+            raise ValueError("formulas='printed' exists only for pade_order 3")
+        names = [p.name for p in self.plants if p.name is not None]
+        repeated = sorted({n for n in names if names.count(n) > 1})
+        if repeated:
+            raise ValueError(f"plants: {', '.join(repeated)} given more than once")
+        return self
+
+    def named_plants(self) -> list[tuple[str, PlantIn]]:
+        out, k = [], 0
+        for p in self.plants:
+            if p.name is None:
+                k += 1
+            out.append((p.name or f"P{k}", p))
+        return out
+
+
+class StudyOut(BaseModel):
+    id: str
+    status: Status
+    progress: Progress = Field(description="design jobs finished of all")
+    jobs: dict[str, str] = Field(description="plant name -> design job id")
+    created_at: datetime
+    started_at: datetime | None = None
+    finished_at: datetime | None = None
+    error: str | None = None
+    request: dict[str, Any]
+
+
+class StudyPage(BaseModel):
+    items: list[StudyOut]
+    total: int
+    limit: int
+    offset: int
+
+
+class StudyResultOut(BaseModel):
+    """The study document, the same as ``pidpole study --json``."""
+
+    model_config = ConfigDict(extra="allow")
+
+    config: dict[str, Any]
+    plants: dict[str, dict[str, Any]]
+    designs: dict[str, dict[str, Any]]
+    tuning_rules: dict[str, dict[str, Any]]
+    tests: dict[str, Any]
+    correlation: dict[str, Any]
+    cost: dict[str, Any] | None
+    timing: dict[str, float]

@@ -97,3 +97,18 @@ def test_service_benchmark_runs_at_small_size():
     assert out.returncode == 0, out.stderr[-3000:]
     report = json.loads(out.stdout)
     assert report["shards"] == 3 and report["submit_latency_median_ms"] > 0
+
+
+def test_study_benchmark_runs_at_small_size():
+    bench = BENCH.parent / "bench_study.py"
+    out = subprocess.run(
+        [sys.executable, str(bench), "--plants", "G2,G5", "--samples", "2000", "--no-service",
+         "--json"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr[-3000:]
+    report = json.loads(out.stdout)
+    assert report["plants"] == 2 and report["report_s"] > 0
+    assert 0 < report["designs_s"] < report["in_process_s"]

@@ -27,6 +27,9 @@ def test_upgrade_an_empty_postgresql_database_and_back(pg_url):  # noqa: F811
     assert {"jobs", "shards", "results", "alembic_version"} <= set(tables)
     assert {"id", "status", "config", "n_shards", "shards_done"} <= tables["jobs"]
     assert {"job_id", "index", "blob", "status"} <= tables["shards"]
+    assert {"studies", "study_results"} <= set(tables)
+    assert {"study_id", "study_plant"} <= tables["jobs"]
+    assert {"study_id", "document", "report"} <= tables["study_results"]
     command.downgrade(alembic_config(pg_url), "base")
     assert set(_tables(pg_url)) == {"alembic_version"}
     upgrade(pg_url)  # and forward again
@@ -43,7 +46,14 @@ def test_pidpole_migrate_creates_the_sqlite_schema(tmp_path):
         timeout=120,
     )
     assert out.returncode == 0, out.stderr
-    assert {"jobs", "shards", "results"} <= set(_tables(url))
+    assert {"jobs", "shards", "results", "studies", "study_results"} <= set(_tables(url))
+    # and down to the first revision and up again on SQLite (batch-mode ALTERs)
+    from alembic import command
+
+    command.downgrade(alembic_config(url), "0001")
+    assert "studies" not in _tables(url) and "study_id" not in _tables(url)["jobs"]
+    upgrade(url)
+    assert "study_id" in _tables(url)["jobs"]
 
 
 def test_models_match_the_migrations(tmp_path):

@@ -34,6 +34,7 @@ APP = create_app(
         broker_url="",
         shard_samples=65536,
         max_samples=200_000,
+        max_study_plants=2,
         max_active_jobs_per_key=1000,
         api_keys="contract-key",
     ),

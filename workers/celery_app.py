@@ -15,10 +15,12 @@ from sqlalchemy.exc import OperationalError as DatabaseError
 
 from services.jobs import execute_reduce, execute_shard
 from services.settings import Settings, get_settings
+from services.studies import execute_study_reduce, job_finished_hook
 
 TRANSIENT = (DatabaseError, BrokerError, ConnectionError)
 SHARD_TASK = "pidpole.sample_shard"
 REDUCE_TASK = "pidpole.reduce"
+STUDY_TASK = "pidpole.reduce_study"
 
 
 def make_celery(settings: Settings) -> Celery:
@@ -39,6 +41,7 @@ def make_celery(settings: Settings) -> Celery:
         task_routes={
             SHARD_TASK: {"queue": settings.sampling_queue, "routing_key": settings.sampling_queue},
             REDUCE_TASK: {"queue": settings.reduce_queue, "routing_key": settings.reduce_queue},
+            STUDY_TASK: {"queue": settings.reduce_queue, "routing_key": settings.reduce_queue},
         },
         # the work of a dead worker comes back after the visibility timeout: sweep for it at
         # least that often (kombu's default sweep runs every 10 s x 10 = 100 s)
@@ -72,9 +75,18 @@ def make_celery(settings: Settings) -> Celery:
 
         execute_shard(url, job_id, int(index), dispatch_reduce, transient=TRANSIENT)
 
+    def dispatch_study(study_id: str) -> None:
+        app.send_task(STUDY_TASK, args=(study_id,), queue=settings.reduce_queue)
+
+    study_hook = job_finished_hook(url, dispatch_study)
+
     @app.task(name=REDUCE_TASK, **retry)
     def reduce(job_id: str) -> None:
-        execute_reduce(url, job_id, transient=TRANSIENT)
+        execute_reduce(url, job_id, transient=TRANSIENT, on_finished=study_hook)
+
+    @app.task(name=STUDY_TASK, **retry)
+    def reduce_study(study_id: str) -> None:
+        execute_study_reduce(url, study_id, transient=TRANSIENT)
 
     return app
 

@@ -85,7 +85,9 @@ def submit_job(
         select(func.count())
         .select_from(Job)
         .where(
-            Job.owner.is_(owner) if owner is None else Job.owner == owner, Job.status.in_(ACTIVE)
+            Job.owner.is_(owner) if owner is None else Job.owner == owner,
+            Job.status.in_(ACTIVE),
+            Job.study_id.is_(None),  # a study's jobs count against the study limit
         )
     ).scalar_one()
     if active >= settings.max_active_jobs_per_key:

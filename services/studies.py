@@ -1,0 +1,235 @@
+"""Study orchestration: one design job per plant, then a study-level reduction.
+
+A study is stored with its design jobs (``jobs.study_id``); the jobs run exactly like jobs
+submitted on their own (same shards, same reducer). When the reduction of a study's job
+finishes, :func:`after_job` checks whether every job of the study has succeeded and claims the
+study reduction with a conditional update, so exactly one caller dispatches it.
+:func:`reduce_study` rebuilds each plant's design from its stored result and shard masks and
+runs :func:`pidpole_core.study.analyse` (and the report) — the same code as the in-process
+study, hence the same document.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+from datetime import UTC, datetime
+
+from sqlalchemy import select, update
+from sqlalchemy.exc import IntegrityError
+from sqlalchemy.orm import Session
+
+from pidpole_core import SOPTD, DesignResult
+from pidpole_core.pipeline import _merge
+from pidpole_core.study import StudyConfig, analyse
+
+from .db import session_scope
+from .jobs import JobError, cancel_job, create_job, load_shards
+from .models import ACTIVE, FINISHED, Job, Study, StudyResult
+from .schemas import JobIn, StudyIn
+
+log = logging.getLogger("pidpole.studies")
+
+
+def _now() -> datetime:
+    return datetime.now(UTC)
+
+
+def _config(study: Study) -> StudyConfig:
+    c = study.config
+    plants = tuple(
+        (name, SOPTD(p["K"], p["L"], p["T"], p["zeta"], name=p.get("name"), label=p.get("label")))
+        for name, p in c["plants"]
+    )
+    return StudyConfig(
+        plants=plants,
+        samples=c["samples"],
+        seed=c["seed"],
+        preset=c["preset"],
+        pole_types=tuple(c["pole_types"]),
+        kp_from=tuple(c["kp_from"]),
+        formulas=c["formulas"],
+        pade_order=c["pade_order"],
+        robustness_plants=c["robustness_plants"],
+        cost=c["cost"],
+    )
+
+
+def create_study(session: Session, study_in: StudyIn, owner: str | None, shard_samples: int):
+    """Insert a queued study and one queued design job per plant (the caller commits)."""
+    named = study_in.named_plants()
+    plants = []
+    for i, (name, p) in enumerate(named):
+        try:
+            plants.append((name, p.to_plant()))
+        except ValueError as exc:
+            raise JobError(("body", "plants", i), str(exc)) from None
+    try:
+        cfg = StudyConfig(
+            plants=tuple(plants),
+            samples=study_in.samples,
+            seed=study_in.seed,
+            preset=study_in.preset,
+            pole_types=tuple(study_in.pole_types),
+            kp_from=tuple(study_in.kp_from),
+            formulas=study_in.formulas,
+            pade_order=study_in.pade_order,
+            robustness_plants=study_in.robustness_plants,
+            cost=study_in.cost,
+        )
+    except ValueError as exc:
+        raise JobError(("body",), str(exc)) from None
+    study = Study(
+        owner=owner,
+        status="queued",
+        request=study_in.model_dump(mode="json"),
+        config=cfg.to_dict()
+        | {
+            "plants": [
+                [name, plant.to_dict() | {"label": plant.label}] for name, plant in cfg.plants
+            ],
+            "report": study_in.report,
+        },
+        n_jobs=len(plants),
+    )
+    session.add(study)
+    session.flush()
+    jobs = []
+    for name, p in named:
+        job_in = JobIn(
+            plant=p,
+            samples=study_in.samples,
+            seed=study_in.seed,
+            preset=study_in.preset,
+            pole_types=study_in.pole_types,
+            kp_from=study_in.kp_from,
+            formulas=study_in.formulas,
+            pade_order=study_in.pade_order,
+        )
+        job = create_job(session, job_in, owner, shard_samples)
+        job.study_id, job.study_plant = study.id, name
+        jobs.append(job)
+    session.flush()
+    return study, jobs
+
+
+def after_job(url: str, job_id: str) -> str | None:
+    """After a job of a study finished: return the study id when the caller must dispatch
+    the study reduction (every job succeeded and this call claimed it)."""
+    with session_scope(url) as s:
+        job = s.get(Job, job_id)
+        if job is None or job.study_id is None:
+            return None
+        study_id = job.study_id
+        statuses = s.execute(select(Job.status).where(Job.study_id == study_id)).scalars().all()
+        s.execute(
+            update(Study)
+            .where(Study.id == study_id, Study.status == "queued")
+            .values(status="running", started_at=_now())
+        )
+        if any(st != "succeeded" for st in statuses):
+            return None
+        claimed = s.execute(
+            update(Study)
+            .where(Study.id == study_id, Study.status.in_(("queued", "running")))
+            .values(status="reducing")
+        )
+        return study_id if claimed.rowcount == 1 else None
+
+
+def fail_study(url: str, study_id: str, message: str) -> None:
+    with session_scope(url) as s:
+        s.execute(
+            update(Study)
+            .where(Study.id == study_id, Study.status.in_(ACTIVE))
+            .values(status="failed", error=message[:2000], finished_at=_now())
+        )
+
+
+def _designs(s: Session, study: Study, config: StudyConfig) -> dict[str, DesignResult]:
+    out = {}
+    for job in study.jobs:
+        cfg, parts = load_shards(s, job)
+        merged = _merge(cfg, parts)
+        doc = job.result.document
+        out[job.study_plant] = DesignResult(
+            config=cfg,
+            counts=merged.counts,
+            selected=doc["selected"],
+            robust=doc["robust"],
+            timing=doc["timing"],
+            masks=merged.masks,
+        )
+    return {name: out[name] for name, _ in config.plants}
+
+
+def reduce_study(url: str, study_id: str) -> None:
+    """Analyse the finished designs, render the report, store (idempotent)."""
+    with session_scope(url) as s:
+        study = s.get(Study, study_id)
+        if study is None or study.status in FINISHED or study.result is not None:
+            return
+        config = _config(study)
+        want_report = bool(study.config.get("report", True))
+        designs = _designs(s, study, config)
+    result = analyse(config, designs)
+    report = None
+    if want_report:
+        from pidpole_core.report import render_report
+
+        report = render_report(result)
+    try:
+        with session_scope(url) as s:
+            finished = s.execute(
+                update(Study)
+                .where(Study.id == study_id, Study.status.in_(ACTIVE))
+                .values(status="succeeded", finished_at=_now())
+            )
+            if finished.rowcount != 1:  # cancelled or failed meanwhile
+                return
+            s.add(StudyResult(study_id=study_id, document=result.document, report=report))
+    except IntegrityError:
+        log.info("study %s: result already stored", study_id)
+
+
+def cancel_study(s: Session, study: Study) -> list[tuple[str, list[str]]]:
+    """Cancel the study and its unfinished jobs; ``(job id, task ids to revoke)`` pairs."""
+    done = s.execute(
+        update(Study)
+        .where(Study.id == study.id, Study.status.in_(ACTIVE))
+        .values(status="cancelled", finished_at=_now())
+    )
+    s.refresh(study)
+    if done.rowcount != 1:
+        return []
+    return [(job.id, cancel_job(s, job)) for job in study.jobs]
+
+
+def pending_studies(url: str) -> list[str]:
+    """Studies whose reduction was claimed but has not stored a result (for resuming)."""
+    with session_scope(url) as s:
+        return list(s.execute(select(Study.id).where(Study.status == "reducing")).scalars().all())
+
+
+def execute_study_reduce(
+    url: str, study_id: str, transient: tuple[type[BaseException], ...] = ()
+) -> None:
+    try:
+        reduce_study(url, study_id)
+    except transient:
+        raise
+    except Exception as exc:
+        log.exception("study %s reduction failed", study_id)
+        fail_study(url, study_id, f"study reduce: {type(exc).__name__}: {exc}")
+        raise
+
+
+def job_finished_hook(url: str, dispatch_study: Callable[[str], None]) -> Callable[[str], None]:
+    """A callback for the job reducer: dispatch the study reduction when it is due."""
+
+    def hook(job_id: str) -> None:
+        study_id = after_job(url, job_id)
+        if study_id is not None:
+            dispatch_study(study_id)
+
+    return hook
