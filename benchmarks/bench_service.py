@@ -7,9 +7,9 @@ a private database number and queue names; SQLite in a temporary directory).
    median and p99, while no worker consumes (submission = insert + publish);
 2. a large job (default 1e7 samples) with a worker of concurrency 1 and of concurrency 2:
    wall time from submission to success, and the speedup;
-3. overhead: wall time with one (warm) worker process minus the in-process ``design`` of the
-   same job (measured in the same run), per job and per shard, against the cost of 1e5
-   samples.
+3. overhead: the time the service records from submission to success with one (warm) worker
+   process, minus the in-process ``design`` of the same job (measured in the same run), per
+   job and per shard, against the cost of a 1e5-sample design.
 """
 
 from __future__ import annotations
@@ -68,6 +68,14 @@ def _run_job(base: str, body: dict) -> tuple[float, dict]:
     return wall, job
 
 
+def _server_seconds(job: dict) -> float:
+    """Submission to success as the service recorded it (no polling granularity)."""
+    from datetime import datetime
+
+    created, finished = (datetime.fromisoformat(job[k]) for k in ("created_at", "finished_at"))
+    return (finished - created).total_seconds()
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--redis", default="redis://127.0.0.1:6379/14")
@@ -101,7 +109,7 @@ def main(argv=None) -> int:
         t0 = time.perf_counter()
         design(test_bench()["G9"], args.samples, 1, preset="published")
         in_process = time.perf_counter() - t0
-        walls = {}
+        walls, recorded = {}, {}
         for conc in (1, 2):
             worker = Worker(service_env(**settings), concurrency=conc).start()
             try:
@@ -109,6 +117,7 @@ def main(argv=None) -> int:
                 for _ in range(conc):
                     _run_job(base, {**body, "samples": 65536})
                 walls[conc], job = _run_job(base, body)
+                recorded[conc] = _server_seconds(job)
             finally:
                 worker.stop()
         n_shards = job["progress"]["total"]
@@ -121,7 +130,7 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     design(test_bench()["G9"], 100_000, 1, preset="published")
     cost_1e5 = time.perf_counter() - t0
-    overhead = walls[1] - in_process
+    overhead = recorded[1] - in_process
     report = {
         "submit_latency_median_ms": 1e3 * statistics.median(lat),
         "submit_latency_p99_ms": 1e3 * p99,
@@ -133,6 +142,9 @@ def main(argv=None) -> int:
         "celery_1_s": walls[1],
         "celery_2_s": walls[2],
         "speedup_2_over_1": walls[1] / walls[2],
+        "server_side_1_s": recorded[1],
+        "server_side_2_s": recorded[2],
+        "server_side_speedup": recorded[1] / recorded[2],
         "overhead_per_job_s": overhead,
         "overhead_per_shard_s": overhead / n_shards,
         "cost_of_1e5_samples_s": cost_1e5,
@@ -147,11 +159,13 @@ def main(argv=None) -> int:
     print(
         f"{args.samples:.0e}-sample job ({n_shards} shards): in-process {in_process:.2f} s, "
         f"Celery concurrency 1 {walls[1]:.2f} s, concurrency 2 {walls[2]:.2f} s, "
-        f"speedup {report['speedup_2_over_1']:.2f}x"
+        f"speedup {report['speedup_2_over_1']:.2f}x (client wall, polling every 0.25 s); as "
+        f"recorded by the service {recorded[1]:.2f} s / {recorded[2]:.2f} s, "
+        f"{report['server_side_speedup']:.2f}x"
     )
     print(
-        f"overhead vs in-process: {overhead:.2f} s per job, {1e3 * overhead / n_shards:.0f} ms "
-        f"per shard; a 1e5-sample design costs {cost_1e5:.2f} s"
+        f"overhead vs in-process (service-recorded time): {overhead:.2f} s per job, "
+        f"{1e3 * overhead / n_shards:.0f} ms per shard; a 1e5-sample design costs {cost_1e5:.2f} s"
     )
     return 0
 

@@ -58,6 +58,15 @@ def robust_centroid(
     >>> res["modality"]["k"], [m["size"] for m in res["modes"]]
     (2, [300, 100])
     """
+    from threadpoolctl import threadpool_limits
+
+    # a few thousand points: OpenMP threads cost more than they save (1.5x slower with two
+    # threads on an idle 2-core machine, far worse when another process is busy)
+    with threadpool_limits(1):
+        return _robust_centroid(points, max_modes, n_init, random_state)
+
+
+def _robust_centroid(points, max_modes: int, n_init: int, random_state: int) -> dict:
     # scikit-learn takes ~1 s to import: load it only when clustering actually runs
     from sklearn.cluster import KMeans
     from sklearn.metrics import silhouette_score
