@@ -4,6 +4,8 @@ import numpy as np
 import pandas as pd
 import pytest
 import sympy as sp
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy import stats as sps
 from statsmodels.multivariate.manova import MANOVA
 from statsmodels.multivariate.multivariate_ols import _MultivariateOLS
@@ -198,3 +200,38 @@ def test_hypothesis_tests_document_and_bad_input():
         manova_repeated(np.full((10, 3), np.nan), np.arange(10) % 2)
     with pytest.raises(ValueError, match="one label per row"):
         manova_repeated(rng.normal(size=(10, 3)), [0, 1])
+
+
+@settings(max_examples=25)  # each example fits two models; a few dozen cover the shapes
+@given(
+    sizes=st.lists(st.integers(min_value=4, max_value=12), min_size=2, max_size=6),
+    p=st.integers(min_value=3, max_value=6),
+    seed=st.integers(min_value=0, max_value=2**32 - 1),
+)
+def test_repeated_measures_invariants(sizes, p, seed):
+    # equal to statsmodels with the same contrasts; invariant under permuting the rows and
+    # renaming the groups (the statistics describe the data, not their order)
+    rng = np.random.default_rng(seed)
+    g = np.repeat(np.arange(len(sizes)), sizes)
+    Y = rng.normal(size=(len(g), p)) + rng.normal(size=(len(sizes), p))[g]
+    if len(g) - len(sizes) < p:
+        return
+    ours = manova_repeated(Y, g)
+    k = len(sizes)
+    ref = (
+        _MultivariateOLS(Y, np.eye(k)[g])
+        .fit()
+        .mv_test([("group", np.hstack([np.eye(k - 1), -np.ones((k - 1, 1))]), _helmert(p))])
+        .results["group"]["stat"]
+    )
+    assert ours["group"]["pillai"]["value"] == pytest.approx(
+        float(ref.loc["Pillai's trace", "Value"]), rel=1e-7, abs=1e-12
+    )
+    perm = rng.permutation(len(g))
+    renamed = (k - 1 - g)[perm]
+    other = manova_repeated(Y[perm], renamed)
+    for hyp in ("intercept", "group"):
+        for stat in ("pillai", "wilks", "hotelling", "roy"):
+            assert other[hyp][stat]["value"] == pytest.approx(
+                ours[hyp][stat]["value"], rel=1e-7, abs=1e-12
+            )
