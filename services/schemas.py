@@ -68,6 +68,16 @@ Range = Annotated[list[float], Field(min_length=2, max_length=2)]
 KpName = Annotated[str, Field(pattern=r"^(s([1-9]|1[0-3])|lsq)$")]
 
 
+def _check_method(kp_from: list[str], pade_order: int, formulas: str) -> None:
+    """Cross-field rules JSON Schema cannot state: Kp expressions exist per Padé order."""
+    allowed = kp_expressions(pade_order)
+    bad = [k for k in kp_from if k not in allowed]
+    if bad:
+        raise ValueError(f"kp_from: unknown {bad}; allowed at this pade_order: {allowed}")
+    if formulas == "printed" and pade_order != 3:
+        raise ValueError("formulas='printed' exists only for pade_order 3")
+
+
 class DesignSpaceIn(BaseModel):
     model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False)
 
@@ -121,12 +131,7 @@ class JobIn(BaseModel):
 
     @model_validator(mode="after")
     def _consistent(self) -> JobIn:
-        allowed = kp_expressions(self.pade_order)
-        bad = [k for k in self.kp_from if k not in allowed]
-        if bad:
-            raise ValueError(f"kp_from: unknown {bad}; allowed at this pade_order: {allowed}")
-        if self.formulas == "printed" and self.pade_order != 3:
-            raise ValueError("formulas='printed' exists only for pade_order 3")
+        _check_method(self.kp_from, self.pade_order, self.formulas)
         return self
 
 
@@ -260,12 +265,7 @@ class StudyIn(BaseModel):
 
     @model_validator(mode="after")
     def _consistent(self) -> StudyIn:
-        allowed = kp_expressions(self.pade_order)
-        bad = [k for k in self.kp_from if k not in allowed]
-        if bad:
-            raise ValueError(f"kp_from: unknown {bad}; allowed at this pade_order: {allowed}")
-        if self.formulas == "printed" and self.pade_order != 3:
-            raise ValueError("formulas='printed' exists only for pade_order 3")
+        _check_method(self.kp_from, self.pade_order, self.formulas)
         names = [p.name for p in self.plants if p.name is not None]
         repeated = sorted({n for n in names if names.count(n) > 1})
         if repeated:
