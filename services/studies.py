@@ -115,7 +115,9 @@ def create_study(session: Session, study_in: StudyIn, owner: str | None, shard_s
 
 def after_job(url: str, job_id: str) -> str | None:
     """After a job of a study finished: return the study id when the caller must dispatch
-    the study reduction (every job succeeded and this call claimed it)."""
+    the study reduction — every job succeeded and this call claimed it, or it was claimed but
+    has stored no result (a retried or redelivered call whose dispatch may have been lost:
+    dispatching twice only costs time, :func:`reduce_study` is idempotent)."""
     with session_scope(url) as s:
         job = s.get(Job, job_id)
         if job is None or job.study_id is None:
@@ -134,7 +136,12 @@ def after_job(url: str, job_id: str) -> str | None:
             .where(Study.id == study_id, Study.status.in_(("queued", "running")))
             .values(status="reducing")
         )
-        return study_id if claimed.rowcount == 1 else None
+        if claimed.rowcount == 1:
+            return study_id
+        study = s.get(Study, study_id)
+        if study is not None and study.status == "reducing" and study.result is None:
+            return study_id
+        return None
 
 
 def fail_study(url: str, study_id: str, message: str) -> None:
@@ -206,9 +213,24 @@ def cancel_study(s: Session, study: Study) -> list[tuple[str, list[str]]]:
 
 
 def pending_studies(url: str) -> list[str]:
-    """Studies whose reduction was claimed but has not stored a result (for resuming)."""
+    """Studies due for their reduction (for resuming): claimed without a stored result, or
+    with every job succeeded but never claimed (the process stopped in between)."""
     with session_scope(url) as s:
-        return list(s.execute(select(Study.id).where(Study.status == "reducing")).scalars().all())
+        active = s.execute(select(Study).where(Study.status.in_(ACTIVE))).scalars().all()
+        due = []
+        for study in active:
+            if study.status != "reducing":
+                if not study.jobs or any(j.status != "succeeded" for j in study.jobs):
+                    continue
+                claimed = s.execute(
+                    update(Study)
+                    .where(Study.id == study.id, Study.status.in_(("queued", "running")))
+                    .values(status="reducing")
+                )
+                if claimed.rowcount != 1:
+                    continue
+            due.append(study.id)
+        return due
 
 
 def execute_study_reduce(

@@ -179,3 +179,25 @@ def test_celery_study_equals_the_in_process_study(celery_study_service, in_proce
     assert done["status"] == "succeeded", done
     doc = c.get(f"/v1/studies/{done['id']}/result").json()
     assert comparable(doc) == comparable(in_process)
+
+
+def test_a_study_left_unreduced_by_a_stopped_process_is_resumed(tmp_path, monkeypatch):
+    import services.studies
+
+    url = f"sqlite:///{tmp_path / 'resume.db'}"
+    body = {"plants": [{"name": "G2"}, {"name": "G5"}], "samples": 2000, "robustness_plants": 10,
+            "cost": False, "report": False}  # fmt: skip
+    # the process "stops" between the last job's success and the study's claim
+    monkeypatch.setattr(services.studies, "after_job", lambda url, job_id: None)
+    with embedded(url) as c:
+        st = c.post("/v1/studies", json=body).json()
+        deadline = time.time() + 120
+        while c.get(f"/v1/studies/{st['id']}").json()["progress"]["done"] < 2:
+            assert time.time() < deadline
+            time.sleep(0.1)
+        assert c.get(f"/v1/studies/{st['id']}").json()["status"] == "running"
+    monkeypatch.undo()
+    with embedded(url) as c:  # a new process resumes it at start-up
+        done = wait(c, st["id"])
+        assert done["status"] == "succeeded", done
+        assert c.get(f"/v1/studies/{st['id']}/result").status_code == 200
