@@ -315,16 +315,24 @@ class DesignResult:
     robust: dict[str, dict | None]
     timing: dict[str, float]
     masks: dict[tuple[str, str], list[np.ndarray]] = field(repr=False)
+    #: points already regenerated (read-only arrays): redrawing the samples is the cost
+    points: dict[tuple[str, str], np.ndarray] = field(default_factory=dict, repr=False)
 
     def volume_fraction(self, pole_type: str, kp_from: str) -> float:
         return self.counts[pole_type, kp_from] / self.config.samples
 
     def stable_points(self, pole_type: str, kp_from: str | None = None) -> np.ndarray:
-        """Stable ``(m, zeta_cl, omega_cl, Kp, Ki, Kd)`` rows of a design, in sample order."""
+        """Stable ``(m, zeta_cl, omega_cl, Kp, Ki, Kd)`` rows of a design, in sample order
+        (a read-only array, regenerated from the seed on first use)."""
         kp_from = kp_from or self.selected[pole_type]
         if kp_from is None:
             return np.empty((0, 6))
-        return stable_points(self.config, self.masks[pole_type, kp_from], pole_type, kp_from)
+        key = (pole_type, kp_from)
+        if key not in self.points:
+            pts = stable_points(self.config, self.masks[key], pole_type, kp_from)
+            pts.flags.writeable = False
+            self.points[key] = pts
+        return self.points[key]
 
     def to_dict(self) -> dict:
         cfg = self.config
@@ -354,6 +362,8 @@ def reduce_shards(config: DesignConfig, shards: Sequence[ShardResult]) -> Design
         selected[pt] = best if merged.counts[pt, best] > 0 else None
     chosen = {(pt, kf): merged.masks[pt, kf] for pt, kf in selected.items() if kf is not None}
     points = stable_points_many(config, chosen)  # one pass over the samples for all types
+    for pts in points.values():
+        pts.flags.writeable = False
     for pt in config.pole_types:
         if selected[pt] is None:
             robust[pt] = None
@@ -369,7 +379,7 @@ def reduce_shards(config: DesignConfig, shards: Sequence[ShardResult]) -> Design
         "clustering_s": clustering,
         "total_s": merged.seconds + clustering,
     }
-    return DesignResult(config, merged.counts, selected, robust, timing, merged.masks)
+    return DesignResult(config, merged.counts, selected, robust, timing, merged.masks, points)
 
 
 def design(

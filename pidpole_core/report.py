@@ -15,12 +15,12 @@ from pathlib import Path
 
 import numpy as np
 
+from .pipeline import POINT_COLUMNS
 from .plant import SOPTD
 from .stats import MANOVA_STATS, VARIABLES
 
 __all__ = ["render_report", "write_report"]
 
-_COLUMN = {"m": 0, "zeta_cl": 1, "omega_cl": 2, "Kp": 3, "Ki": 4, "Kd": 5}
 _CSS = """
 body{font-family:system-ui,sans-serif;margin:2em auto;max-width:1200px;color:#222}
 table{border-collapse:collapse;margin:.5em 0 1.5em;font-size:13px}
@@ -263,7 +263,7 @@ def _render(result, *, figures: bool, contour_grid: int, progress) -> str:
             body.append("<h2>Stable points per group</h2>")
             body.append(
                 _img(
-                    plot_boxplots(groups, VARIABLES, [_COLUMN[v] for v in VARIABLES]),
+                    plot_boxplots(groups, VARIABLES, [POINT_COLUMNS.index(v) for v in VARIABLES]),
                     "box plots of the six variables per group",
                 )
             )

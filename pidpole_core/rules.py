@@ -69,6 +69,20 @@ class TuningRule:
         """
         return float(self.scaled(plant.L / plant.T, plant.zeta)) / plant.K
 
+    @classmethod
+    def from_dict(cls, gain: str, d: Mapping) -> TuningRule:
+        """Inverse of :meth:`to_dict` (a rule read back from a study document)."""
+        return cls(
+            gain=gain,
+            terms=tuple(d["terms"]),
+            coefficients=tuple(d["coefficients"]),
+            stderr=tuple(d["stderr"]),
+            rmse=d["rmse"],
+            r2=d["r2"],
+            adj_r2=d["adj_r2"],
+            n=d["n"],
+        )
+
     def to_dict(self) -> dict:
         return {
             "terms": list(self.terms),

@@ -24,7 +24,14 @@ import numpy as np
 
 from .gains import POLE_TYPES
 from .measures import PAPER_MEASURES
-from .pipeline import DEFAULT_KP_FROM, DesignConfig, DesignResult, design, run_shard
+from .pipeline import (
+    DEFAULT_KP_FROM,
+    POINT_COLUMNS,
+    DesignConfig,
+    DesignResult,
+    design,
+    run_shard,
+)
 from .plant import SOPTD, test_bench
 from .robustness import DEFAULT_LEVELS, max_allowable_perturbation
 from .rules import CANDIDATES, TuningRule, fit_tuning_rules
@@ -44,7 +51,6 @@ __all__ = [
 #: Measures correlated across the robust controllers: the paper's eleven and the peaks.
 CORRELATION_MEASURES = (*PAPER_MEASURES, "Ms", "Mt")
 CORRELATION_THRESHOLD = 0.9
-_COLUMN = {"m": 0, "zeta_cl": 1, "omega_cl": 2, "Kp": 3, "Ki": 4, "Kd": 5}
 
 
 @dataclass(frozen=True)
@@ -86,15 +92,11 @@ class StudyConfig:
             self.design_config(plant)
 
     def design_config(self, plant: SOPTD) -> DesignConfig:
+        """The configuration :func:`design` builds from :meth:`design_kwargs` for ``plant``."""
+        kwargs = self.design_kwargs()
+        space = DesignSpace.preset(kwargs.pop("preset"))
         return DesignConfig(
-            plant=plant,
-            samples=self.samples,
-            seed=self.seed,
-            space=DesignSpace.preset(self.preset),
-            pole_types=self.pole_types,
-            kp_from=self.kp_from,
-            formulas=self.formulas,
-            pade_order=self.pade_order,
+            plant=plant, samples=self.samples, seed=self.seed, space=space, **kwargs
         )
 
     def design_kwargs(self) -> dict:
@@ -289,7 +291,7 @@ def analyse(
             del rules[pt]
     say("hypothesis tests")
     groups = _group_points(config, designs)
-    cols = [_COLUMN[v] for v in VARIABLES]
+    cols = [POINT_COLUMNS.index(v) for v in VARIABLES]
     try:
         if len(groups) < 2:
             raise ValueError(f"the tests need at least two non-empty groups, got {len(groups)}")
@@ -399,18 +401,7 @@ def rules_from_document(document: Mapping) -> dict[str, dict[str, TuningRule]]:
     out: dict[str, dict[str, TuningRule]] = {}
     for pt, by_gain in document["tuning_rules"].items():
         fitted = {
-            gain: TuningRule(
-                gain=gain,
-                terms=tuple(r["terms"]),
-                coefficients=tuple(r["coefficients"]),
-                stderr=tuple(r["stderr"]),
-                rmse=r["rmse"],
-                r2=r["r2"],
-                adj_r2=r["adj_r2"],
-                n=r["n"],
-            )
-            for gain, r in by_gain.items()
-            if "error" not in r
+            gain: TuningRule.from_dict(gain, r) for gain, r in by_gain.items() if "error" not in r
         }
         if fitted:
             out[pt] = fitted
