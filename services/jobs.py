@@ -52,9 +52,18 @@ def _now() -> datetime:
 # -- configuration ---------------------------------------------------------------------------
 
 
+def plant_to_dict(plant: SOPTD) -> dict:
+    """A plant as stored (parameters, name and label); inverse of :func:`plant_from_dict`."""
+    return plant.to_dict() | {"label": plant.label}
+
+
+def plant_from_dict(p: dict) -> SOPTD:
+    return SOPTD(p["K"], p["L"], p["T"], p["zeta"], name=p.get("name"), label=p.get("label"))
+
+
 def config_to_dict(cfg: DesignConfig) -> dict:
     return {
-        "plant": cfg.plant.to_dict() | {"label": cfg.plant.label},
+        "plant": plant_to_dict(cfg.plant),
         "samples": cfg.samples,
         "seed": cfg.seed,
         "space": cfg.space.to_dict(),
@@ -68,10 +77,8 @@ def config_to_dict(cfg: DesignConfig) -> dict:
 
 
 def config_from_dict(d: dict) -> DesignConfig:
-    p = d["plant"]
-    plant = SOPTD(p["K"], p["L"], p["T"], p["zeta"], name=p.get("name"), label=p.get("label"))
     return DesignConfig(
-        plant=plant,
+        plant=plant_from_dict(d["plant"]),
         samples=d["samples"],
         seed=d["seed"],
         space=DesignSpace(**d["space"]),
@@ -173,6 +180,12 @@ def run_shard(url: str, job_id: str, index: int) -> bool:
                 .where(Job.id == job_id, Job.status == "queued")
                 .values(status="running", started_at=_now())
             )
+            if job.study_id is not None:  # the study runs from its first shard on
+                s.execute(
+                    update(Study)
+                    .where(Study.id == job.study_id, Study.status == "queued")
+                    .values(status="running", started_at=_now())
+                )
             shard.attempts += 1
             cfg = config_from_dict(job.config)
             first, last = shard.first_block, shard.last_block

@@ -19,12 +19,19 @@ from sqlalchemy import select, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
-from pidpole_core import SOPTD, DesignResult
+from pidpole_core import DesignResult
 from pidpole_core.pipeline import _merge
 from pidpole_core.study import StudyConfig, analyse
 
 from .db import session_scope
-from .jobs import JobError, cancel_job, create_job, load_shards
+from .jobs import (
+    JobError,
+    cancel_job,
+    create_job,
+    load_shards,
+    plant_from_dict,
+    plant_to_dict,
+)
 from .models import ACTIVE, FINISHED, Job, Study, StudyResult
 from .schemas import JobIn, StudyIn
 
@@ -37,12 +44,8 @@ def _now() -> datetime:
 
 def _config(study: Study) -> StudyConfig:
     c = study.config
-    plants = tuple(
-        (name, SOPTD(p["K"], p["L"], p["T"], p["zeta"], name=p.get("name"), label=p.get("label")))
-        for name, p in c["plants"]
-    )
     return StudyConfig(
-        plants=plants,
+        plants=tuple((name, plant_from_dict(p)) for name, p in c["plants"]),
         samples=c["samples"],
         seed=c["seed"],
         preset=c["preset"],
@@ -85,9 +88,7 @@ def create_study(session: Session, study_in: StudyIn, owner: str | None, shard_s
         request=study_in.model_dump(mode="json"),
         config=cfg.to_dict()
         | {
-            "plants": [
-                [name, plant.to_dict() | {"label": plant.label}] for name, plant in cfg.plants
-            ],
+            "plants": [[name, plant_to_dict(plant)] for name, plant in cfg.plants],
             "report": study_in.report,
         },
         n_jobs=len(plants),
@@ -124,11 +125,6 @@ def after_job(url: str, job_id: str) -> str | None:
             return None
         study_id = job.study_id
         statuses = s.execute(select(Job.status).where(Job.study_id == study_id)).scalars().all()
-        s.execute(
-            update(Study)
-            .where(Study.id == study_id, Study.status == "queued")
-            .values(status="running", started_at=_now())
-        )
         if any(st != "succeeded" for st in statuses):
             return None
         claimed = s.execute(

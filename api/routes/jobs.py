@@ -27,6 +27,7 @@ from services.schemas import (
 from services.settings import Settings
 
 from ..deps import AUTH_RESPONSES, get_dispatcher, get_owner, get_session, get_settings
+from ..queries import owned_by, page, status_filter
 
 router = APIRouter(prefix="/v1/jobs", tags=["jobs"], responses=AUTH_RESPONSES)
 
@@ -85,7 +86,7 @@ def submit_job(
         select(func.count())
         .select_from(Job)
         .where(
-            Job.owner.is_(owner) if owner is None else Job.owner == owner,
+            owned_by(Job, owner),
             Job.status.in_(ACTIVE),
             Job.study_id.is_(None),  # a study's jobs count against the study limit
         )
@@ -134,23 +135,10 @@ def list_jobs(
     owner: str | None = Depends(get_owner),
 ) -> JobPage:
     """The caller's jobs, newest first."""
-    where = [Job.owner.is_(None) if owner is None else Job.owner == owner]
+    where = [owned_by(Job, owner)]
     if status_ is not None:
-        # "running" covers the internal reduction step too
-        internal = ("running", "reducing") if status_ == "running" else (status_,)
-        where.append(Job.status.in_(internal))
-    total = session.execute(select(func.count()).select_from(Job).where(*where)).scalar_one()
-    jobs = (
-        session.execute(
-            select(Job)
-            .where(*where)
-            .order_by(Job.created_at.desc(), Job.id)
-            .limit(limit)
-            .offset(offset)
-        )
-        .scalars()
-        .all()
-    )
+        where.append(status_filter(Job, status_))
+    total, jobs = page(session, Job, where, limit, offset)
     return JobPage(items=[_out(j) for j in jobs], total=total, limit=limit, offset=offset)
 
 

@@ -14,17 +14,14 @@ from services.settings import Settings
 from services.studies import cancel_study, create_study, fail_study
 
 from ..deps import AUTH_RESPONSES, get_dispatcher, get_owner, get_session, get_settings
+from ..queries import owned_by, page, status_filter
 from .jobs import _unprocessable
 
 router = APIRouter(prefix="/v1/studies", tags=["studies"], responses=AUTH_RESPONSES)
 
 
 def _status(study: Study) -> str:
-    if study.status == "reducing":
-        return "running"
-    if study.status == "queued" and any(j.status != "queued" for j in study.jobs):
-        return "running"
-    return study.status
+    return "running" if study.status == "reducing" else study.status
 
 
 def _out(study: Study) -> StudyOut:
@@ -84,9 +81,10 @@ def submit_study(
             ("body", "plants"),
             f"at most {settings.max_study_plants} plants per study on this service",
         )
-    mine = Study.owner.is_(None) if owner is None else Study.owner == owner
     active = session.execute(
-        select(func.count()).select_from(Study).where(mine, Study.status.in_(ACTIVE))
+        select(func.count())
+        .select_from(Study)
+        .where(owned_by(Study, owner), Study.status.in_(ACTIVE))
     ).scalar_one()
     if active >= settings.max_active_jobs_per_key:
         raise HTTPException(
@@ -134,26 +132,11 @@ def list_studies(
     owner: str | None = Depends(get_owner),
 ) -> StudyPage:
     """The caller's studies, newest first."""
-    where = [Study.owner.is_(None) if owner is None else Study.owner == owner]
+    where = [owned_by(Study, owner)]
     if status_ is not None:
-        internal = ("queued", "running", "reducing") if status_ == "running" else (status_,)
-        where.append(Study.status.in_(internal))
-    total = session.execute(select(func.count()).select_from(Study).where(*where)).scalar_one()
-    rows = (
-        session.execute(
-            select(Study)
-            .where(*where)
-            .order_by(Study.created_at.desc(), Study.id)
-            .limit(limit)
-            .offset(offset)
-        )
-        .scalars()
-        .all()
-    )
-    items = [_out(s) for s in rows]
-    if status_ is not None:  # "queued" in the table may read "running" once a job started
-        items = [i for i in items if i.status == status_]
-    return StudyPage(items=items, total=total, limit=limit, offset=offset)
+        where.append(status_filter(Study, status_))
+    total, rows = page(session, Study, where, limit, offset)
+    return StudyPage(items=[_out(s) for s in rows], total=total, limit=limit, offset=offset)
 
 
 @router.get(
