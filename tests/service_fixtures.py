@@ -211,3 +211,18 @@ def serve_live(app, timeout: float = 20.0):
         except httpx.HTTPError:
             time.sleep(0.05)
     return server, thread, base
+
+
+FINISHED_STATUSES = ("succeeded", "failed", "cancelled")
+
+
+def wait_finished(client, path: str, headers=None, timeout: float = 180, interval: float = 0.1):
+    """Poll ``GET path`` (a job or a study) until its status is final; return the document."""
+    deadline = time.time() + timeout
+    doc = None
+    while time.time() < deadline:
+        doc = client.get(path, headers=headers).json()
+        if doc["status"] in FINISHED_STATUSES:
+            return doc
+        time.sleep(interval)
+    raise AssertionError(f"{path} did not finish: {doc}")

@@ -9,7 +9,7 @@ import time
 
 import pytest
 from fastapi.testclient import TestClient
-from service_fixtures import database_url, pg_url  # noqa: F401  (fixtures)
+from service_fixtures import database_url, pg_url, wait_finished  # noqa: F401  (fixtures)
 
 from api.main import create_app
 from pidpole_core import design, test_bench
@@ -25,13 +25,7 @@ def client_for(url, **overrides):
 
 
 def wait(client, job_id, headers=None, timeout=180):
-    deadline = time.time() + timeout
-    while time.time() < deadline:
-        job = client.get(f"/v1/jobs/{job_id}", headers=headers).json()
-        if job["status"] in ("succeeded", "failed", "cancelled"):
-            return job
-        time.sleep(0.1)
-    raise AssertionError(f"job {job_id} did not finish: {job}")
+    return wait_finished(client, f"/v1/jobs/{job_id}", headers, timeout)
 
 
 def without_timing(doc):

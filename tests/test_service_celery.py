@@ -11,6 +11,7 @@ from service_fixtures import (  # noqa: F401  (fixtures)
     queue_prefix,
     redis_server,
     service_env,
+    wait_finished,
 )
 from sqlalchemy import func, select
 
@@ -29,13 +30,7 @@ def without_timing(doc):
 
 
 def wait(client, job_id, timeout=180):
-    deadline = time.time() + timeout
-    while time.time() < deadline:
-        job = client.get(f"/v1/jobs/{job_id}").json()
-        if job["status"] in ("succeeded", "failed", "cancelled"):
-            return job
-        time.sleep(0.2)
-    raise AssertionError(f"job {job_id} did not finish: {job}")
+    return wait_finished(client, f"/v1/jobs/{job_id}", timeout=timeout, interval=0.2)
 
 
 @pytest.fixture

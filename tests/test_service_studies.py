@@ -12,6 +12,7 @@ from service_fixtures import (  # noqa: F401  (fixtures)
     queue_prefix,
     redis_server,
     service_env,
+    wait_finished,
 )
 
 from api.main import create_app
@@ -50,13 +51,7 @@ def in_process():
 
 
 def wait(client, study_id, timeout=300):
-    deadline = time.time() + timeout
-    while time.time() < deadline:
-        st = client.get(f"/v1/studies/{study_id}").json()
-        if st["status"] in ("succeeded", "failed", "cancelled"):
-            return st
-        time.sleep(0.2)
-    raise AssertionError(f"study {study_id} did not finish: {st}")
+    return wait_finished(client, f"/v1/studies/{study_id}", timeout=timeout, interval=0.2)
 
 
 def embedded(url, **overrides):
