@@ -66,6 +66,20 @@ class PlantIn(BaseModel):
 Range = Annotated[list[float], Field(min_length=2, max_length=2)]
 #: s1..s13 exist at pade_order 12; which exist at a given order is checked with it
 KpName = Annotated[str, Field(pattern=r"^(s([1-9]|1[0-3])|lsq)$")]
+# method options shared by jobs and studies
+PoleTypes = Annotated[
+    list[PoleType], Field(default_factory=lambda: ["complex", "real", "mixed"], min_length=1)
+]
+KpFrom = Annotated[
+    list[KpName],
+    Field(
+        default_factory=lambda: ["s1", "s2", "s3", "s4"],
+        min_length=1,
+        description="Kp expressions: s1..s(r+1) at Padé order r, or lsq",
+    ),
+]
+Formulas = Literal["derived", "printed"]
+PadeOrder = Annotated[int, Field(ge=1, le=12, description="design Padé order")]
 
 
 def _check_method(kp_from: list[str], pade_order: int, formulas: str) -> None:
@@ -117,16 +131,10 @@ class JobIn(BaseModel):
     seed: int = Field(0, ge=0, le=2**63 - 1, description="random seed")
     design_space: DesignSpaceIn | None = Field(None, description="overrides of the preset box")
     preset: Literal["stated", "published"] = "stated"
-    pole_types: list[PoleType] = Field(
-        default_factory=lambda: ["complex", "real", "mixed"], min_length=1
-    )
-    kp_from: list[KpName] = Field(
-        default_factory=lambda: ["s1", "s2", "s3", "s4"],
-        min_length=1,
-        description="Kp expressions: s1..s(r+1) at Padé order r, or lsq",
-    )
-    formulas: Literal["derived", "printed"] = "derived"
-    pade_order: int = Field(3, ge=1, le=12, description="design Padé order")
+    pole_types: PoleTypes
+    kp_from: KpFrom
+    formulas: Formulas = "derived"
+    pade_order: PadeOrder = 3
     stability: Literal["pade", "exact"] = "pade"
 
     @model_validator(mode="after")
@@ -251,12 +259,10 @@ class StudyIn(BaseModel):
     preset: Literal["stated", "published"] = Field(
         "published", description="design box; published is the box the paper's numbers follow"
     )
-    pole_types: list[PoleType] = Field(
-        default_factory=lambda: ["complex", "real", "mixed"], min_length=1
-    )
-    kp_from: list[KpName] = Field(default_factory=lambda: ["s1", "s2", "s3", "s4"], min_length=1)
-    formulas: Literal["derived", "printed"] = "derived"
-    pade_order: int = Field(3, ge=1, le=12)
+    pole_types: PoleTypes
+    kp_from: KpFrom
+    formulas: Formulas = "derived"
+    pade_order: PadeOrder = 3
     robustness_plants: int = Field(
         1000, ge=1, le=10_000, description="perturbed plants per level of the robustness scan"
     )
