@@ -2,27 +2,47 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
-__all__ = ["robust_centroid"]
+__all__ = ["centroid_from_summary", "robust_centroid", "sq_distances", "subsample_indices"]
 
 #: Silhouette above which a k > 1 clustering is taken as real structure ("strong" in
 #: Kaufman & Rousseeuw's scale); a single convex blob cut by k-means scores well below it.
 SILHOUETTE_THRESHOLD = 0.7
-_MODALITY_SUBSAMPLE = 3000
+MODALITY_SUBSAMPLE = 3000
 _SILHOUETTE_SAMPLE = 1000
 
 
-def _cluster_summary(points: np.ndarray, centre: np.ndarray) -> dict:
-    d2 = np.sum((points - centre) ** 2, axis=1)
+def sq_distances(points: np.ndarray, centre: np.ndarray) -> np.ndarray:
+    """Squared distances of the rows of ``points`` (n, 3) to ``centre``, summed in a fixed
+    order per row, so a row's value never depends on the array it is part of."""
+    dev = points - centre
+    return dev[:, 0] * dev[:, 0] + dev[:, 1] * dev[:, 1] + dev[:, 2] * dev[:, 2]
+
+
+def subsample_indices(n: int, random_state: int) -> np.ndarray:
+    """Indices (in draw order) of the rows the modality check clusters: all rows when there
+    are at most :data:`MODALITY_SUBSAMPLE`, else a seeded draw without replacement."""
+    if n <= MODALITY_SUBSAMPLE:
+        return np.arange(n)
+    return np.random.default_rng(random_state).choice(n, MODALITY_SUBSAMPLE, replace=False)
+
+
+def _summary(centre: np.ndarray, size: int, d2: np.ndarray) -> dict:
     return {
         "Kp": float(centre[0]),
         "Ki": float(centre[1]),
         "Kd": float(centre[2]),
-        "size": int(points.shape[0]),
+        "size": int(size),
         "median_distance": float(np.median(np.sqrt(d2))),
         "median_sq_distance": float(np.median(d2)),
     }
+
+
+def _cluster_summary(points: np.ndarray, centre: np.ndarray) -> dict:
+    return _summary(centre, points.shape[0], sq_distances(points, centre))
 
 
 def robust_centroid(
@@ -67,10 +87,6 @@ def robust_centroid(
 
 
 def _robust_centroid(points, max_modes: int, n_init: int, random_state: int) -> dict:
-    # scikit-learn takes ~1 s to import: load it only when clustering actually runs
-    from sklearn.cluster import KMeans
-    from sklearn.metrics import silhouette_score
-
     pts = np.asarray(points, dtype=float)
     if pts.ndim != 2 or pts.shape[1] != 3:
         raise ValueError("points must have shape (n, 3)")
@@ -78,7 +94,54 @@ def _robust_centroid(points, max_modes: int, n_init: int, random_state: int) -> 
     if n == 0:
         raise ValueError("no stable points")
     centre = pts.mean(axis=0)
-    whole = _cluster_summary(pts, centre)
+    sub = pts[subsample_indices(n, random_state)]
+    return centroid_from_summary(
+        n,
+        centre,
+        sq_distances(pts, centre),
+        pts.std(axis=0),
+        sub,
+        lambda: pts,
+        max_modes=max_modes,
+        n_init=n_init,
+        random_state=random_state,
+    )
+
+
+def centroid_from_summary(
+    n: int,
+    centre: np.ndarray,
+    d2: np.ndarray,
+    scale: np.ndarray,
+    subsample: np.ndarray,
+    points: Callable[[], np.ndarray],
+    *,
+    max_modes: int = 4,
+    n_init: int = 10,
+    random_state: int = 0,
+) -> dict:
+    """:func:`robust_centroid` from what a distributed reduction gathers.
+
+    ``centre`` is the mean of the ``n`` stable gains, ``d2`` their squared distances to it
+    (any order), ``scale`` their standard deviation per gain, ``subsample`` the rows at
+    :func:`subsample_indices` (in that order). ``points()`` returns every stable row; it is
+    called only when the set is multimodal (the modes' summaries need every member).
+    """
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(1):
+        return _from_summary(
+            n, centre, d2, scale, subsample, points, max_modes, n_init, random_state
+        )
+
+
+def _from_summary(n, centre, d2, scale, subsample, points, max_modes, n_init, random_state):
+    # scikit-learn takes ~1 s to import: load it only when clustering actually runs
+    from sklearn.cluster import KMeans
+    from sklearn.metrics import silhouette_score
+
+    centre = np.asarray(centre, dtype=float)
+    whole = _summary(centre, n, d2)
     result = {
         "Kp": whole["Kp"],
         "Ki": whole["Ki"],
@@ -87,11 +150,9 @@ def _robust_centroid(points, max_modes: int, n_init: int, random_state: int) -> 
         "median_distance": whole["median_distance"],
         "median_sq_distance": whole["median_sq_distance"],
     }
-    scale = pts.std(axis=0)
+    scale = np.array(scale, dtype=float)
     scale[scale == 0] = 1.0
-    z = (pts - centre) / scale
-    rng = np.random.default_rng(random_state)
-    sub = z if n <= _MODALITY_SUBSAMPLE else z[rng.choice(n, _MODALITY_SUBSAMPLE, replace=False)]
+    sub = (np.asarray(subsample, dtype=float) - centre) / scale
     scores: dict[str, float] = {}
     best_k, best_score, best_model = 1, -1.0, None
     for k in range(2, max_modes + 1):
@@ -113,7 +174,8 @@ def _robust_centroid(points, max_modes: int, n_init: int, random_state: int) -> 
             best_k, best_score, best_model = k, score, model
     modes: list[dict] = []
     if best_model is not None and best_score > SILHOUETTE_THRESHOLD:
-        labels = best_model.predict(z)
+        pts = np.asarray(points(), dtype=float)
+        labels = best_model.predict((pts - centre) / scale)
         for label in range(best_k):
             member = pts[labels == label]
             if member.shape[0]:

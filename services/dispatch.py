@@ -6,7 +6,7 @@ from __future__ import annotations
 import logging
 from concurrent.futures import Future, ThreadPoolExecutor
 
-from .jobs import execute_reduce, execute_shard, pending
+from .jobs import execute_reduce, execute_shard, execute_summary, pending
 from .studies import execute_study_reduce, job_finished_hook, pending_studies
 
 log = logging.getLogger("pidpole.dispatch")
@@ -31,9 +31,15 @@ class EmbeddedDispatcher:
         finally:
             self._futures.pop((job_id, index), None)
 
+    def _summary(self, job_id: str, index: int) -> None:
+        try:
+            execute_summary(self.url, job_id, index, self.submit_reduce)
+        except Exception:  # recorded on the job
+            log.debug("job %s summary %s raised", job_id, index, exc_info=True)
+
     def _reduce(self, job_id: str) -> None:
         try:
-            execute_reduce(self.url, job_id, on_finished=self._study_hook)
+            execute_reduce(self.url, job_id, self.submit_summaries, on_finished=self._study_hook)
         except Exception:  # recorded on the job
             log.debug("job %s reduction raised", job_id, exc_info=True)
 
@@ -53,6 +59,13 @@ class EmbeddedDispatcher:
         for i in indices:
             self._futures[job_id, i] = self.pool.submit(self._shard, job_id, i)
         return dict.fromkeys(indices)
+
+    def submit_summaries(self, job_id: str, indices: list[int]) -> None:
+        try:
+            for i in indices:
+                self.pool.submit(self._summary, job_id, i)
+        except RuntimeError:  # shutting down: the job stays 'reducing' and resumes at start-up
+            log.info("job %s: reduction deferred to the next start", job_id)
 
     def submit_reduce(self, job_id: str) -> None:
         try:

@@ -6,8 +6,14 @@ Every step takes IDs and reads what it needs from the database:
 * :func:`run_shard` computes one shard and stores its packed stable masks. It is idempotent:
   a shard already done is never recomputed, and the (job, index) key is unique, so a
   redelivered task never duplicates points.
-* When a shard completes and every shard of the job is done, the caller dispatches
-  :func:`reduce_job`, which is idempotent too (the result's primary key is the job id).
+* When every shard of the job is done, the caller dispatches :func:`reduce_job`. It plans the
+  reduction from the shards' small statistics (selection, centres) and dispatches one
+  :func:`summarise_shard` per shard: these regenerate the selected stable points of their own
+  shard and summarise them, in parallel on the sampling workers. When the last summary is
+  stored, :func:`reduce_job` runs again and finishes (medians, modality, measures).
+* Every step is idempotent (the result's primary key is the job id), and a task that finds its
+  work already done sends the next step again, so a redelivered or retried task never leaves a
+  job waiting for a message that was lost.
 """
 
 from __future__ import annotations
@@ -22,10 +28,19 @@ from datetime import UTC, datetime
 import numpy as np
 from sqlalchemy import func, select, update
 from sqlalchemy.exc import IntegrityError
-from sqlalchemy.orm import Session
+from sqlalchemy.orm import Session, defer
 
 from pidpole_core import SOPTD, DesignConfig, DesignSpace
-from pidpole_core.pipeline import _merge, reduce_shards, stable_points
+from pidpole_core.pipeline import (
+    PartSummary,
+    ReductionPlan,
+    ShardResult,
+    _merge,
+    finish_reduction,
+    reduction_plan,
+    stable_points,
+    summarise_part,
+)
 from pidpole_core.pipeline import run_shard as compute_shard
 from pidpole_core.sampling import BLOCK_SIZE, PRESETS, n_blocks
 from pidpole_core.serialize import jsonable
@@ -148,23 +163,69 @@ def create_job(session: Session, job_in: JobIn, owner: str | None, shard_samples
 
 
 def _pack(arrays: dict) -> bytes:
-    # zlib level 1: the masks are mostly zeros; level 6 (savez_compressed) took 100 ms per
-    # 1M-sample shard for 20 % fewer bytes, level 1 takes 18 ms
+    # no compression: sparse masks are stored as positions already (pidpole_core.pipeline),
+    # and zlib cost 18 ms per 1M-sample shard to save a quarter of the bytes
     buf = io.BytesIO()
     np.savez(buf, **arrays)
-    return zlib.compress(buf.getvalue(), 1)
+    return buf.getvalue()
 
 
 def _unpack(blob: bytes) -> dict:
-    with np.load(io.BytesIO(zlib.decompress(blob))) as z:
+    if not blob.startswith(b"PK"):  # stored before revision 0003: zlib-compressed
+        blob = zlib.decompress(blob)
+    with np.load(io.BytesIO(blob)) as z:
         return {k: z[k] for k in z.files}
+
+
+def _legacy_shard(arrays: dict, samples: int) -> ShardResult:
+    """A shard stored before revision 0003 (whole packed masks, one count per design)."""
+    first, last = (int(v) for v in arrays["blocks"])
+    lengths = [min(BLOCK_SIZE, samples - b * BLOCK_SIZE) for b in range(first, last)]
+    cuts = np.cumsum([-(-n // 8) for n in lengths])[:-1]
+    counts, sums, masks = {}, {}, {}
+    for name in arrays:
+        if name.startswith("mask/"):
+            _, pt, kf = name.split("/")
+            blocks = np.split(np.asarray(arrays[name]), cuts) if lengths else []
+            masks[pt, kf] = blocks
+            counts[pt, kf] = np.array(
+                [np.unpackbits(m, count=n).sum() for m, n in zip(blocks, lengths, strict=True)],
+                np.int64,
+            )
+            sums[pt, kf] = np.full((len(lengths), 3), np.nan)  # not stored: never needed again
+    return ShardResult(first, last, counts, sums, masks, float(arrays["seconds"][0]))
+
+
+def _shard_result(shard: Shard, samples: int, masks: bool = True) -> ShardResult:
+    if shard.stats is None:  # the old format: masks and counts in one compressed blob
+        return _legacy_shard(_unpack(shard.blob), samples)
+    arrays = _unpack(shard.stats)
+    if masks:
+        arrays |= _unpack(shard.blob)
+    return ShardResult.from_arrays(arrays, samples)
+
+
+def _start_job(s: Session, job: Job) -> None:
+    # conditional transitions: a concurrent cancellation is never overwritten
+    s.execute(
+        update(Job)
+        .where(Job.id == job.id, Job.status == "queued")
+        .values(status="running", started_at=_now())
+    )
+    if job.study_id is not None:  # the study runs from its first shard on
+        s.execute(
+            update(Study)
+            .where(Study.id == job.study_id, Study.status == "queued")
+            .values(status="running", started_at=_now())
+        )
 
 
 def run_shard(url: str, job_id: str, index: int) -> bool:
     """Compute shard ``index`` of ``job_id`` unless it is done or the job is finished.
 
-    Returns True when every shard of the job is done (the caller then dispatches the
-    reduction; doing so more than once is harmless).
+    Returns True when the caller should dispatch the reduction: this shard completed the job,
+    or it had been done already and the job still waits for its plan (the earlier delivery
+    may have died before dispatching; a duplicate reduction is harmless).
     """
     with session_scope(url) as s:
         job = s.get(Job, job_id)
@@ -173,32 +234,22 @@ def run_shard(url: str, job_id: str, index: int) -> bool:
         shard = s.execute(
             select(Shard).where(Shard.job_id == job_id, Shard.index == index)
         ).scalar_one()
-        if shard.status != "done":
-            # conditional transitions: a concurrent cancellation is never overwritten
-            s.execute(
-                update(Job)
-                .where(Job.id == job_id, Job.status == "queued")
-                .values(status="running", started_at=_now())
-            )
-            if job.study_id is not None:  # the study runs from its first shard on
-                s.execute(
-                    update(Study)
-                    .where(Study.id == job.study_id, Study.status == "queued")
-                    .values(status="running", started_at=_now())
-                )
+        already = shard.status == "done"
+        if not already:
+            _start_job(s, job)
             shard.attempts += 1
             cfg = config_from_dict(job.config)
             first, last = shard.first_block, shard.last_block
-    if shard.status != "done":
+    if not already:
         t0 = time.perf_counter()
         result = compute_shard(cfg, first, last)
-        blob = _pack(result.to_arrays())
+        blob, stats = _pack(result.mask_arrays(cfg.samples)), _pack(result.stats_arrays())
         with session_scope(url) as s:
             # conditional update: a concurrent duplicate of this task cannot store twice
             s.execute(
                 update(Shard)
                 .where(Shard.job_id == job_id, Shard.index == index, Shard.status != "done")
-                .values(status="done", blob=blob, seconds=time.perf_counter() - t0)
+                .values(status="done", blob=blob, stats=stats, seconds=time.perf_counter() - t0)
             )
     with session_scope(url) as s:
         done = s.execute(
@@ -209,48 +260,152 @@ def run_shard(url: str, job_id: str, index: int) -> bool:
         s.execute(update(Job).where(Job.id == job_id).values(shards_done=done))
         claimed = s.execute(
             update(Job)
-            .where(Job.id == job_id, Job.status.in_(ACTIVE), Job.n_shards == done)
+            .where(Job.id == job_id, Job.status.in_(("queued", "running")), Job.n_shards == done)
             .values(status="reducing")
         )
-        complete = claimed.rowcount == 1
-    return complete
+        if claimed.rowcount == 1:
+            return True
+        job = s.get(Job, job_id)
+        return already and job is not None and job.status == "reducing" and job.plan is None
 
 
-def load_shards(s: Session, job: Job):
-    from pidpole_core import ShardResult
-
-    cfg = config_from_dict(job.config)
-    shards = (
-        s.execute(select(Shard).where(Shard.job_id == job.id).order_by(Shard.index)).scalars().all()
+def _shards(s: Session, job_id: str) -> list[Shard]:
+    # the blobs load on first access: the plan and the final step never read the masks
+    query = (
+        select(Shard)
+        .where(Shard.job_id == job_id)
+        .order_by(Shard.index)
+        .options(defer(Shard.blob), defer(Shard.summary))
     )
-    if any(sh.blob is None for sh in shards):
+    return list(s.execute(query).scalars())
+
+
+def load_shards(s: Session, job: Job, masks: bool = True):
+    """The job's configuration and its shard results (without masks: statistics only)."""
+    cfg = config_from_dict(job.config)
+    shards = _shards(s, job.id)
+    if any(sh.status != "done" for sh in shards):
         raise RuntimeError("not every shard is done")
-    return cfg, [ShardResult.from_arrays(_unpack(sh.blob), cfg.samples) for sh in shards]
+    return cfg, [_shard_result(sh, cfg.samples, masks) for sh in shards]
 
 
-def reduce_job(url: str, job_id: str) -> None:
-    """Merge the shards, cluster, evaluate; store the result and finish the job (idempotent)."""
+def summarise_shard(url: str, job_id: str, index: int) -> bool:
+    """Compute shard ``index``'s part of the reduction unless it is stored.
+
+    Returns True when the caller should dispatch the final reduction (this summary was the
+    last, or it was stored already and the final step has not stored the result).
+    """
     with session_scope(url) as s:
         job = s.get(Job, job_id)
-        if job is None or job.status in FINISHED or job.result is not None:
-            return
-        cfg, parts = load_shards(s, job)
-    doc = jsonable(reduce_shards(cfg, parts).to_dict())
+        if job is None or job.status in FINISHED or job.plan is None:
+            return False
+        shard = s.execute(
+            select(Shard).where(Shard.job_id == job_id, Shard.index == index)
+        ).scalar_one()
+        already = shard.summary is not None
+        if not already:
+            cfg = config_from_dict(job.config)
+            plan = ReductionPlan.from_dict(job.plan)
+            result = _shard_result(shard, cfg.samples)
+    if not already:
+        masks = {pt: result.masks[pt, kf] for pt, kf in plan.designs.items()}
+        part = summarise_part(cfg, plan, masks, result.first_block, result.last_block)
+        blob = _pack(part.to_arrays())
+        with session_scope(url) as s:
+            s.execute(
+                update(Shard)
+                .where(Shard.job_id == job_id, Shard.index == index, Shard.summary.is_(None))
+                .values(summary=blob)
+            )
+    with session_scope(url) as s:
+        done = s.execute(
+            select(func.count())
+            .select_from(Shard)
+            .where(Shard.job_id == job_id, Shard.summary.is_not(None))
+        ).scalar_one()
+        claimed = s.execute(
+            update(Job)
+            .where(
+                Job.id == job_id,
+                Job.status == "reducing",
+                Job.reduce_stage == "summarising",
+                Job.n_shards == done,
+            )
+            .values(reduce_stage="final")
+        )
+        if claimed.rowcount == 1:
+            return True
+        job = s.get(Job, job_id)
+        return already and job is not None and job.reduce_stage == "final" and job.result is None
+
+
+def reduce_job(url: str, job_id: str, dispatch_summaries: Callable[[str, list[int]], None]) -> bool:
+    """Advance the reduction of a job whose shards are done (idempotent).
+
+    Without a plan: plan it and dispatch every shard's summary. With missing summaries:
+    dispatch those. With all of them: finish, store the result and the job's success.
+    Returns True when the job has its result.
+    """
+    with session_scope(url) as s:
+        job = s.get(Job, job_id)
+        if job is None or job.result is not None:
+            return job is not None
+        if job.status in FINISHED:
+            return False
+        cfg = config_from_dict(job.config)
+        if job.plan is None:
+            _, parts = load_shards(s, job, masks=False)
+            plan = reduction_plan(cfg, _merge(cfg, parts))
+            # a concurrent duplicate computes the same plan: writing it twice is harmless
+            s.execute(
+                update(Job)
+                .where(Job.id == job_id, Job.status.in_(ACTIVE))
+                .values(
+                    status="reducing", plan=jsonable(plan.to_dict()), reduce_stage="summarising"
+                )
+            )
+            todo = list(range(job.n_shards))
+        else:
+            todo = (
+                s.execute(
+                    select(Shard.index).where(Shard.job_id == job_id, Shard.summary.is_(None))
+                )
+                .scalars()
+                .all()
+            )
+    if todo:
+        dispatch_summaries(job_id, todo)
+        return False
+    with session_scope(url) as s:
+        job = s.get(Job, job_id)
+        plan = ReductionPlan.from_dict(job.plan)
+        shards = _shards(s, job_id)
+        stats = _merge(cfg, [_shard_result(sh, cfg.samples, masks=False) for sh in shards])
+        summaries = [PartSummary.from_arrays(_unpack(sh.summary)) for sh in shards]
+
+    def points_of(pt: str) -> np.ndarray:  # only for a multimodal stable set
+        with session_scope(url) as s:
+            _, parts = load_shards(s, s.get(Job, job_id))
+        kf = plan.selected[pt]
+        return stable_points(cfg, _merge(cfg, parts).masks[pt, kf], pt, kf)
+
+    doc = jsonable(finish_reduction(cfg, plan, stats, summaries, points_of).to_dict())
     try:
         with session_scope(url) as s:
             job = s.get(Job, job_id)
             if job is None or job.status in FINISHED:
-                return
+                return job is not None and job.result is not None
             finished = s.execute(
                 update(Job)
                 .where(Job.id == job_id, Job.status.in_(ACTIVE))
                 .values(status="succeeded", finished_at=_now())
             )
             if finished.rowcount != 1:  # cancelled or failed meanwhile: keep that outcome
-                return
+                return False
             s.add(Result(job_id=job_id, document=doc))
     except IntegrityError:  # a duplicate reduction got there first
         log.info("job %s: result already stored", job_id)
+    return True
 
 
 def _fail_study_of(s: Session, job: Job, why: str) -> None:
@@ -315,6 +470,27 @@ def pending(url: str) -> list[tuple[str, list[int], bool]]:
         ]
 
 
+def _execute_step(
+    step: Callable[[], bool],
+    what: str,
+    url: str,
+    job_id: str,
+    dispatch_next: Callable[[str], None],
+    transient: tuple[type[BaseException], ...],
+) -> None:
+    try:
+        complete = step()
+    except transient:
+        raise
+    except Exception as exc:  # record why: a failed job never hangs
+        log.exception("job %s: %s failed", job_id, what)
+        fail_job(url, job_id, f"{what}: {type(exc).__name__}: {exc}")
+        raise
+    if complete:
+        # a failure to dispatch is not the job's failure: it stays active and is resumed
+        dispatch_next(job_id)
+
+
 def execute_shard(
     url: str,
     job_id: str,
@@ -327,37 +503,41 @@ def execute_shard(
     Exceptions of the ``transient`` types propagate untouched (the caller retries); any other
     error is recorded on the job, which fails with the reason, and re-raised.
     """
-    try:
-        complete = run_shard(url, job_id, index)
-    except transient:
-        raise
-    except Exception as exc:  # record why: a failed job never hangs
-        log.exception("job %s shard %s failed", job_id, index)
-        fail_job(url, job_id, f"shard {index}: {type(exc).__name__}: {exc}")
-        raise
-    if complete:
-        # a failure to dispatch is not the job's failure: it stays 'reducing' and is resumed
-        dispatch_reduce(job_id)
+    step = lambda: run_shard(url, job_id, index)  # noqa: E731
+    _execute_step(step, f"shard {index}", url, job_id, dispatch_reduce, transient)
+
+
+def execute_summary(
+    url: str,
+    job_id: str,
+    index: int,
+    dispatch_reduce: Callable[[str], None],
+    transient: tuple[type[BaseException], ...] = (),
+) -> None:
+    """Summarise a shard and dispatch the final reduction when it was the last one."""
+    step = lambda: summarise_shard(url, job_id, index)  # noqa: E731
+    _execute_step(step, f"reduce (shard {index})", url, job_id, dispatch_reduce, transient)
 
 
 def execute_reduce(
     url: str,
     job_id: str,
+    dispatch_summaries: Callable[[str, list[int]], None],
     transient: tuple[type[BaseException], ...] = (),
     on_finished: Callable[[str], None] | None = None,
 ) -> None:
-    """Run the reduction; record a deterministic error on the job.
+    """Advance the reduction; record a deterministic error on the job.
 
-    ``on_finished(job_id)`` runs after the result is stored (also on a redelivery that finds
+    ``on_finished(job_id)`` runs once the result is stored (also on a redelivery that finds
     it stored): the study hook that dispatches a study's reduction.
     """
     try:
-        reduce_job(url, job_id)
+        finished = reduce_job(url, job_id, dispatch_summaries)
     except transient:
         raise
     except Exception as exc:
         log.exception("job %s reduction failed", job_id)
         fail_job(url, job_id, f"reduce: {type(exc).__name__}: {exc}")
         raise
-    if on_finished is not None:
+    if finished and on_finished is not None:
         on_finished(job_id)

@@ -72,6 +72,10 @@ class Job(Base):
         ForeignKey("studies.id", ondelete="CASCADE"), index=True, nullable=True
     )
     study_plant: Mapped[str | None] = mapped_column(String(64), nullable=True)
+    # the reduction: its plan (pidpole_core.pipeline.ReductionPlan.to_dict) once every shard
+    # is done; stage "summarising" while the shards' summaries run, "final" once claimed
+    plan: Mapped[dict | None] = mapped_column(JSON(none_as_null=True), nullable=True)
+    reduce_stage: Mapped[str | None] = mapped_column(String(16), nullable=True)
 
     shards: Mapped[list[Shard]] = relationship(
         back_populates="job", order_by="Shard.index", cascade="all, delete-orphan"
@@ -95,6 +99,10 @@ class Shard(Base):
     attempts: Mapped[int] = mapped_column(Integer, default=0)
     seconds: Mapped[float | None] = mapped_column(Float, nullable=True)
     blob: Mapped[bytes | None] = mapped_column(LargeBinary, nullable=True)  # npz of the masks
+    # npz of the per-block counts and gain sums (small: the plan reads only these)
+    stats: Mapped[bytes | None] = mapped_column(LargeBinary, nullable=True)
+    # npz of the shard's part of the reduction (pidpole_core.pipeline.PartSummary)
+    summary: Mapped[bytes | None] = mapped_column(LargeBinary, nullable=True)
 
     job: Mapped[Job] = relationship(back_populates="shards")
 

@@ -70,3 +70,72 @@ def test_models_match_the_migrations(tmp_path):
         diff = compare_metadata(MigrationContext.configure(conn), Base.metadata)
     engine.dispose()
     assert diff == []
+
+
+def _old_format_blob(result) -> bytes:
+    """A shard blob as revisions 0001-0002 stored it: one zlib-compressed npz holding each
+    design's whole packed mask and its total count."""
+    import io
+    import zlib
+
+    import numpy as np
+
+    arrays = {"blocks": np.array([result.first_block, result.last_block]), "seconds": [0.5]}
+    for (pt, kf), blocks in result.masks.items():
+        arrays[f"mask/{pt}/{kf}"] = np.concatenate(blocks)
+        arrays[f"count/{pt}/{kf}"] = np.array([result.counts[pt, kf]])
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    return zlib.compress(buf.getvalue(), 1)
+
+
+def test_revision_0003_keeps_finished_jobs_and_recomputes_unfinished_ones(tmp_path):
+    """Rows written under revision 0002 (old blob format): a finished job's masks still load
+    bit for bit; an unfinished job's shards are reset to be computed again."""
+    import json
+    import uuid
+
+    import numpy as np
+    from sqlalchemy import text
+
+    from pidpole_core import DesignConfig, run_shard, test_bench
+    from pidpole_core.sampling import BLOCK_SIZE, PRESETS
+    from services.db import session_scope
+    from services.jobs import config_to_dict, load_shards
+    from services.models import Job, Shard
+
+    url = f"sqlite:///{tmp_path / 'old.db'}"
+    upgrade(url, "0002")
+    cfg = DesignConfig(test_bench()["G9"], 2 * BLOCK_SIZE + 5, 3, PRESETS["published"])
+    shard = run_shard(cfg, 0, 3)
+    engine = create_engine(url)
+    ids = {"succeeded": uuid.uuid4().hex, "reducing": uuid.uuid4().hex}
+    with engine.begin() as conn:
+        for status, jid in ids.items():
+            conn.execute(
+                text(
+                    "INSERT INTO jobs (id, status, request, config, n_shards, shards_done, "
+                    "created_at) VALUES (:id, :status, '{}', :config, 1, 1, '2026-12-01')"
+                ),
+                {"id": jid, "status": status, "config": json.dumps(config_to_dict(cfg))},
+            )
+            conn.execute(
+                text(
+                    'INSERT INTO shards (job_id, "index", first_block, last_block, status, '
+                    "attempts, blob) VALUES (:id, 0, 0, 3, 'done', 1, :blob)"
+                ),
+                {"id": jid, "blob": _old_format_blob(shard)},
+            )
+    engine.dispose()
+    upgrade(url)
+    with session_scope(url) as s:
+        done = s.get(Job, ids["succeeded"])
+        _, (back,) = load_shards(s, done)
+        for key, blocks in shard.masks.items():
+            assert all(np.array_equal(a, b) for a, b in zip(blocks, back.masks[key], strict=True))
+            np.testing.assert_array_equal(back.block_counts[key], shard.block_counts[key])
+        unfinished = s.get(Job, ids["reducing"])
+        assert (unfinished.status, unfinished.shards_done) == ("running", 0)
+        (sh,) = s.query(Shard).filter_by(job_id=unfinished.id).all()
+        assert sh.status == "queued" and sh.blob is None
+        assert done.status == "succeeded" and done.plan is None

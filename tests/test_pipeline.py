@@ -167,7 +167,7 @@ def test_no_stable_sample_gives_null_robust_entries():
 def test_shard_results_round_trip_through_arrays():
     cfg = DesignConfig(BENCH["G5"], 3 * sampling.BLOCK_SIZE + 7, 4, PRESETS["published"])
     parts = [run_shard(cfg, a, b) for a, b in split_blocks(cfg.samples, 2)]
-    back = [ShardResult.from_arrays(p.to_arrays(), cfg.samples) for p in parts]
+    back = [ShardResult.from_arrays(p.to_arrays(cfg.samples), cfg.samples) for p in parts]
     _same(reduce_shards(cfg, parts), reduce_shards(cfg, back))
     with pytest.raises(ValueError, match="cover"):
         reduce_shards(cfg, parts[:1])
@@ -194,3 +194,117 @@ def test_design_rejects_bad_arguments(kwargs, message):
 def test_design_space_rejects_bad_ranges(bad):
     with pytest.raises(ValueError):
         DesignSpace(m=bad)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    lengths=st.lists(st.integers(1, 700), min_size=1, max_size=6),
+    density=st.sampled_from([0.0, 1 / 64, 1 / 17, 1 / 16, 1 / 15, 0.5, 1.0]),
+    seed=st.integers(0, 2**16),
+)
+def test_masks_round_trip_bit_for_bit_sparse_or_dense(lengths, density, seed):
+    # blocks of the given lengths (all full but the last, as in a real design)
+    block = max(lengths)
+    samples = block * (len(lengths) - 1) + lengths[-1]
+    rng = np.random.default_rng(seed)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(sampling, "BLOCK_SIZE", block)
+        sizes = [block] * (len(lengths) - 1) + [lengths[-1]]
+        bools = [rng.random(n) < density for n in sizes]
+        # hit the sparse/dense threshold (16 * count == length) exactly in one block
+        if density == 1 / 16 and sizes[0] % 16 == 0:
+            bools[0] = np.zeros(sizes[0], bool)
+            bools[0][: sizes[0] // 16] = True
+        key = ("real", "s1")
+        shard = ShardResult(
+            0,
+            len(sizes),
+            {key: np.array([b.sum() for b in bools], np.int64)},
+            {key: np.zeros((len(sizes), 3))},
+            {key: [np.packbits(b) for b in bools]},
+        )
+        arrays = shard.to_arrays(samples)
+        back = ShardResult.from_arrays(arrays, samples)
+        stats_only = ShardResult.from_arrays(shard.stats_arrays(), samples)
+    for a, b in zip(shard.masks[key], back.masks[key], strict=True):
+        assert np.array_equal(a, b)
+    np.testing.assert_array_equal(back.block_counts[key], shard.block_counts[key])
+    assert stats_only.masks[key] == [] and stats_only.counts == shard.counts
+    # never larger than the bitmask, never larger than 2 bytes per stable sample
+    stored = arrays["bits/real/s1"].nbytes + arrays["pos/real/s1"].nbytes
+    assert stored <= sum(-(-n // 8) for n in sizes)
+    pairs = zip(sizes, bools, strict=True)
+    assert stored <= sum(min(-(-n // 8), 2 * int(b.sum())) for n, b in pairs)
+
+
+@pytest.mark.parametrize(
+    "name, preset", [("G9", "published"), ("G7", "published"), ("G5", "stated")]
+)
+def test_distributed_reduction_matches_the_points_computed_directly(name, preset):
+    """The summaries give what numpy computes on the regenerated stable points (the mean,
+    the exact medians of the distances). G7's complex set scores a silhouette of ~0.65 for
+    k = 2: with the threshold lowered to 0.6 it is multimodal, so its modes come from the
+    fallback over every point."""
+    import pidpole_core.centroid as centroid
+    from pidpole_core import robust_centroid
+
+    monkeypatch = pytest.MonkeyPatch()
+    if name == "G7":
+        monkeypatch.setattr(centroid, "SILHOUETTE_THRESHOLD", 0.6)
+    res = design(BENCH[name], 3 * sampling.BLOCK_SIZE + 11, 5, preset=preset, shards=3)
+    for pt, robust in res.robust.items():
+        if robust is None:
+            continue
+        gains = np.asarray(res.stable_points(pt)[:, 3:])
+        centre = gains.mean(axis=0)  # independent: numpy's pairwise mean of the rows
+        np.testing.assert_allclose([robust["Kp"], robust["Ki"], robust["Kd"]], centre, 1e-12)
+        dist = np.linalg.norm(gains - centre, axis=1)
+        assert robust["n_stable"] == gains.shape[0] == res.counts[pt, res.selected[pt]]
+        np.testing.assert_allclose(robust["median_distance"], np.median(dist), 1e-12)
+        np.testing.assert_allclose(robust["median_sq_distance"], np.median(dist**2), 1e-12)
+        direct = robust_centroid(gains, random_state=0)
+        assert direct["modality"]["k"] == robust["modality"]["k"]
+        # the modality check clustered the same subsample rows (the scales agree to ulps)
+        for k, score in direct["modality"]["silhouette"].items():
+            np.testing.assert_allclose(robust["modality"]["silhouette"][k], score, 1e-9)
+        assert [m["size"] for m in direct["modes"]] == [m["size"] for m in robust["modes"]]
+        for a, b in zip(direct["modes"], robust["modes"], strict=True):
+            np.testing.assert_allclose(a["median_distance"], b["median_distance"], 1e-10)
+    monkeypatch.undo()
+    if name == "G7":
+        assert res.robust["complex"]["modality"]["k"] > 1
+
+
+def test_reduction_parts_need_not_follow_the_shards():
+    """Plan through JSON, summaries over another split than the sampling's: same bits."""
+    import json
+
+    from pidpole_core.pipeline import (
+        ReductionPlan,
+        _merge,
+        finish_reduction,
+        reduction_plan,
+        stable_points,
+        summarise_part,
+    )
+
+    cfg = DesignConfig(BENCH["G7"], 5 * sampling.BLOCK_SIZE + 3, 2, PRESETS["published"])
+    shards = [run_shard(cfg, a, b) for a, b in split_blocks(cfg.samples, 2)]
+    merged = _merge(cfg, shards)
+    plan = ReductionPlan.from_dict(json.loads(json.dumps(reduction_plan(cfg, merged).to_dict())))
+    parts = []
+    for a, b in reversed(split_blocks(cfg.samples, 4)):
+        masks = {pt: merged.masks[pt, kf][a:b] for pt, kf in plan.designs.items()}
+        parts.append(summarise_part(cfg, plan, masks, a, b))
+    stats = _merge(cfg, [ShardResult.from_arrays(s.stats_arrays(), cfg.samples) for s in shards])
+    assert all(m == [] for m in stats.masks.values())
+
+    def points_of(pt):  # the multimodal fallback's points come from the caller (the service)
+        kf = plan.selected[pt]
+        return stable_points(cfg, merged.masks[pt, kf], pt, kf)
+
+    _same(finish_reduction(cfg, plan, stats, parts, points_of), reduce_shards(cfg, shards))
+    with pytest.raises(ValueError, match="tile"):
+        finish_reduction(cfg, plan, stats, parts[:1] + parts[2:], points_of)
+    with pytest.raises(ValueError, match="cover"):
+        finish_reduction(cfg, plan, stats, parts[1:], points_of)

@@ -254,7 +254,56 @@ def test_a_job_cancelled_while_its_last_shard_computes_stays_cancelled(sqlite_ur
 
     monkeypatch.setattr(jobs, "compute_shard", compute_then_cancel)
     assert jobs.run_shard(sqlite_url, jid, 0) is False  # the last shard claims no reduction
-    jobs.reduce_job(sqlite_url, jid)
+    dispatched = []
+    assert jobs.reduce_job(sqlite_url, jid, lambda *args: dispatched.append(args)) is False
+    assert dispatched == []  # a cancelled job plans nothing
     with session_scope(sqlite_url) as s:
         job = s.get(Job, jid)
         assert job.status == "cancelled" and job.result is None
+
+
+@pytest.mark.parametrize("plant, multimodal", [("G9", False), ("G7", True)])
+def test_reduction_steps_by_hand_redeliveries_and_the_multimodal_fallback(
+    sqlite_url, monkeypatch, plant, multimodal
+):
+    """Each step of a job run by hand, each delivered twice: a step that finds its work done
+    asks for the next step again, nothing is stored twice, and the result equals the CLI's.
+    G7's complex set is multimodal once the silhouette threshold is 0.6 (its k = 2 score is
+    ~0.65): the final step then regenerates every point from the stored masks."""
+    import pidpole_core.centroid as centroid
+    import services.jobs as jobs
+    from services.db import session_scope
+    from services.migrate import upgrade
+    from services.models import Job, Result, Shard
+    from services.schemas import JobIn
+
+    if multimodal:
+        monkeypatch.setattr(centroid, "SILHOUETTE_THRESHOLD", 0.6)
+    body = {"plant": {"name": plant}, "samples": 3 * 65536 + 9, "seed": 5, "preset": "published"}
+    upgrade(sqlite_url)
+    with session_scope(sqlite_url) as s:
+        jid = jobs.create_job(s, JobIn.model_validate(body), None, 65536).id
+    assert [jobs.run_shard(sqlite_url, jid, i) for i in range(4)] == [False] * 3 + [True]
+    assert jobs.run_shard(sqlite_url, jid, 1) is True  # redelivered while no plan: dispatch
+    asked = []
+    assert jobs.reduce_job(sqlite_url, jid, lambda j, todo: asked.append(list(todo))) is False
+    assert jobs.reduce_job(sqlite_url, jid, lambda j, todo: asked.append(list(todo))) is False
+    assert asked == [[0, 1, 2, 3]] * 2
+    assert [jobs.summarise_shard(sqlite_url, jid, i) for i in (2, 0, 3)] == [False] * 3
+    assert jobs.summarise_shard(sqlite_url, jid, 2) is False  # not the last: nothing to send
+    assert jobs.summarise_shard(sqlite_url, jid, 1) is True
+    assert jobs.summarise_shard(sqlite_url, jid, 1) is True  # redelivered, no result yet
+    with session_scope(sqlite_url) as s:
+        assert s.get(Job, jid).status == "reducing"
+    assert jobs.reduce_job(sqlite_url, jid, lambda *a: pytest.fail("nothing to dispatch"))
+    assert jobs.reduce_job(sqlite_url, jid, lambda *a: pytest.fail("nothing to dispatch"))
+    assert jobs.summarise_shard(sqlite_url, jid, 1) is False  # finished
+    with session_scope(sqlite_url) as s:
+        assert s.query(Result).filter_by(job_id=jid).count() == 1
+        assert s.query(Shard).filter_by(job_id=jid).count() == 4
+        doc = s.get(Job, jid).result.document
+    expected = design(test_bench()[plant], body["samples"], 5, preset="published")
+    got, want = dict(doc), jsonable(expected.to_dict())
+    got.pop("timing"), want.pop("timing")
+    assert got == want
+    assert (doc["robust"]["complex"]["modality"]["k"] > 1) is multimodal

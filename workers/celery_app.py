@@ -13,12 +13,13 @@ from kombu import Exchange, Queue
 from kombu.exceptions import OperationalError as BrokerError
 from sqlalchemy.exc import OperationalError as DatabaseError
 
-from services.jobs import execute_reduce, execute_shard
+from services.jobs import execute_reduce, execute_shard, execute_summary
 from services.settings import Settings, get_settings
 from services.studies import execute_study_reduce, job_finished_hook
 
 TRANSIENT = (DatabaseError, BrokerError, ConnectionError)
 SHARD_TASK = "pidpole.sample_shard"
+SUMMARY_TASK = "pidpole.summarise_shard"
 REDUCE_TASK = "pidpole.reduce"
 STUDY_TASK = "pidpole.reduce_study"
 
@@ -40,6 +41,11 @@ def make_celery(settings: Settings) -> Celery:
         task_default_routing_key=settings.sampling_queue,
         task_routes={
             SHARD_TASK: {"queue": settings.sampling_queue, "routing_key": settings.sampling_queue},
+            # a shard's part of the reduction is parallel work: the sampling workers run it
+            SUMMARY_TASK: {
+                "queue": settings.sampling_queue,
+                "routing_key": settings.sampling_queue,
+            },
             REDUCE_TASK: {"queue": settings.reduce_queue, "routing_key": settings.reduce_queue},
             STUDY_TASK: {"queue": settings.reduce_queue, "routing_key": settings.reduce_queue},
         },
@@ -68,12 +74,20 @@ def make_celery(settings: Settings) -> Celery:
         "acks_late": True,
     }
 
+    def dispatch_reduce(job_id: str) -> None:
+        app.send_task(REDUCE_TASK, args=(job_id,), queue=settings.reduce_queue)
+
+    def dispatch_summaries(job_id: str, indices: list[int]) -> None:
+        for i in indices:
+            app.send_task(SUMMARY_TASK, args=(job_id, int(i)), queue=settings.sampling_queue)
+
     @app.task(name=SHARD_TASK, **retry)
     def sample_shard(job_id: str, index: int) -> None:
-        def dispatch_reduce(jid: str) -> None:
-            app.send_task(REDUCE_TASK, args=(jid,), queue=settings.reduce_queue)
-
         execute_shard(url, job_id, int(index), dispatch_reduce, transient=TRANSIENT)
+
+    @app.task(name=SUMMARY_TASK, **retry)
+    def summarise_shard(job_id: str, index: int) -> None:
+        execute_summary(url, job_id, int(index), dispatch_reduce, transient=TRANSIENT)
 
     def dispatch_study(study_id: str) -> None:
         app.send_task(STUDY_TASK, args=(study_id,), queue=settings.reduce_queue)
@@ -82,7 +96,7 @@ def make_celery(settings: Settings) -> Celery:
 
     @app.task(name=REDUCE_TASK, **retry)
     def reduce(job_id: str) -> None:
-        execute_reduce(url, job_id, transient=TRANSIENT, on_finished=study_hook)
+        execute_reduce(url, job_id, dispatch_summaries, transient=TRANSIENT, on_finished=study_hook)
 
     @app.task(name=STUDY_TASK, **retry)
     def reduce_study(study_id: str) -> None:
