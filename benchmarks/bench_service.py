@@ -6,10 +6,14 @@ a private database number and queue names; SQLite in a temporary directory).
 1. submit latency: a burst of concurrent ``POST /v1/jobs`` against a live server (uvicorn),
    median and p99, while no worker consumes (submission = insert + publish);
 2. a large job (default 1e7 samples) with a worker of concurrency 1 and of concurrency 2:
-   wall time from submission to success, and the speedup;
-3. overhead: the time the service records from submission to success with one (warm) worker
-   process, minus the in-process ``design`` of the same job (measured in the same run), per
-   job and per shard, against the cost of a 1e5-sample design.
+   time from submission to success as the service records it, and the speedup; against the
+   ceiling of this machine measured in the same run: the bare sampling kernel in one process
+   vs two processes at once (2 vCPUs here are not two whole cores);
+3. overhead: the service-recorded time with one (warm) worker process minus the in-process
+   ``design`` of the same job, per job and per shard, against the cost of a 1e5-sample design.
+
+Each measurement is repeated ``--repeats`` times, interleaved (in-process, concurrency 1,
+concurrency 2, kernel), and the medians are reported: this machine is noisy.
 """
 
 from __future__ import annotations
@@ -76,6 +80,33 @@ def _server_seconds(job: dict) -> float:
     return (finished - created).total_seconds()
 
 
+def _kernel_block(blocks: int) -> float:
+    from pidpole_core.pipeline import DesignConfig, run_shard
+    from pidpole_core.sampling import PRESETS
+
+    cfg = DesignConfig(test_bench()["G9"], blocks * 65536, 1, PRESETS["published"])
+    t0 = time.perf_counter()
+    run_shard(cfg, 0, blocks)
+    return time.perf_counter() - t0
+
+
+def _kernel_ceiling(shard_samples: int) -> dict[int, float]:
+    """Seconds for one process to sample 4 shards, and for 2 processes to sample 4 each at
+    once (so 2 x the work): the best speedup two workers can reach here."""
+    import multiprocessing as mp
+
+    blocks = 4 * max(1, shard_samples // 65536)
+    with mp.get_context("spawn").Pool(2) as pool:
+        pool.map(_kernel_block, [1, 1])  # warm both
+        t0 = time.perf_counter()
+        pool.map(_kernel_block, [blocks])
+        one = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        pool.map(_kernel_block, [blocks, blocks])
+        two = time.perf_counter() - t0
+    return {1: one, 2: two / 2}
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--redis", default="redis://127.0.0.1:6379/14")
@@ -83,6 +114,7 @@ def main(argv=None) -> int:
     p.add_argument("--concurrency", type=int, default=20)
     p.add_argument("--samples", type=int, default=10_000_000)
     p.add_argument("--shard-samples", type=int, default=1_048_576)
+    p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--json", action="store_true")
     args = p.parse_args(argv)
 
@@ -106,20 +138,38 @@ def main(argv=None) -> int:
 
         body = {"plant": {"name": "G9"}, "samples": args.samples, "seed": 1, "preset": "published"}
         design(test_bench()["G9"], 70_000, 1, preset="published")  # warm: imports, caches
-        t0 = time.perf_counter()
-        design(test_bench()["G9"], args.samples, 1, preset="published")
-        in_process = time.perf_counter() - t0
-        walls, recorded = {}, {}
-        for conc in (1, 2):
-            worker = Worker(service_env(**settings), concurrency=conc).start()
-            try:
-                # a warm worker, as in production: its children have finished importing
-                for _ in range(conc):
-                    _run_job(base, {**body, "samples": 65536})
-                walls[conc], job = _run_job(base, body)
-                recorded[conc] = _server_seconds(job)
-            finally:
-                worker.stop()
+        runs = {
+            key: []
+            for key in (
+                *("in_process", "celery_1", "celery_2", "kernel_1", "kernel_2"),
+                *("small_in_process", "small_celery_1"),
+            )
+        }
+        reduce_share = []
+        for _ in range(args.repeats):
+            t0 = time.perf_counter()
+            design(test_bench()["G9"], args.samples, 1, preset="published")
+            runs["in_process"].append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            design(test_bench()["G9"], 100_000, 1, preset="published")
+            runs["small_in_process"].append(time.perf_counter() - t0)
+            for conc in (1, 2):
+                worker = Worker(service_env(**settings), concurrency=conc).start()
+                try:
+                    # a warm worker, as in production: its children have finished importing
+                    for _ in range(conc):
+                        _run_job(base, {**body, "samples": 65536})
+                    _, job = _run_job(base, body)
+                    runs[f"celery_{conc}"].append(_server_seconds(job))
+                    if conc == 1:  # the fixed cost of a job: a small one, one shard
+                        _, small = _run_job(base, {**body, "samples": 100_000})
+                        runs["small_celery_1"].append(_server_seconds(small))
+                finally:
+                    worker.stop()
+            for procs, seconds in _kernel_ceiling(args.shard_samples).items():
+                runs[f"kernel_{procs}"].append(seconds)
+            timing = httpx.get(f"{base}/v1/jobs/{job['id']}/result", timeout=60).json()["timing"]
+            reduce_share.append(timing["clustering_s"] / timing["total_s"])
         n_shards = job["progress"]["total"]
     finally:
         server.should_exit = True
@@ -127,10 +177,12 @@ def main(argv=None) -> int:
         for key in r.scan_iter(f"*{prefix}*"):
             r.delete(key)
 
-    t0 = time.perf_counter()
-    design(test_bench()["G9"], 100_000, 1, preset="published")
-    cost_1e5 = time.perf_counter() - t0
-    overhead = recorded[1] - in_process
+    med = {k: statistics.median(v) for k, v in runs.items()}
+    cost_1e5 = med["small_in_process"]
+    overhead = med["celery_1"] - med["in_process"]
+    fixed = med["small_celery_1"] - med["small_in_process"]
+    ceiling = med["kernel_1"] / med["kernel_2"]
+    speedup = med["celery_1"] / med["celery_2"]
     report = {
         "submit_latency_median_ms": 1e3 * statistics.median(lat),
         "submit_latency_p99_ms": 1e3 * p99,
@@ -138,15 +190,21 @@ def main(argv=None) -> int:
         "concurrency": args.concurrency,
         "samples": args.samples,
         "shards": n_shards,
-        "in_process_s": in_process,
-        "celery_1_s": walls[1],
-        "celery_2_s": walls[2],
-        "speedup_2_over_1": walls[1] / walls[2],
-        "server_side_1_s": recorded[1],
-        "server_side_2_s": recorded[2],
-        "server_side_speedup": recorded[1] / recorded[2],
+        "repeats": args.repeats,
+        "in_process_s": med["in_process"],
+        "celery_1_s": med["celery_1"],
+        "celery_2_s": med["celery_2"],
+        "speedup_2_over_1": speedup,
+        "kernel_ceiling_2_over_1": ceiling,
+        "efficiency_vs_ceiling": speedup / ceiling,
+        "reduction_share_of_work": statistics.median(reduce_share),
+        "runs": runs,
         "overhead_per_job_s": overhead,
         "overhead_per_shard_s": overhead / n_shards,
+        "sampling_per_shard_s": med["in_process"]
+        * (1 - statistics.median(reduce_share))
+        / n_shards,
+        "overhead_small_job_s": fixed,
         "cost_of_1e5_samples_s": cost_1e5,
     }
     if args.json:
@@ -157,15 +215,19 @@ def main(argv=None) -> int:
         f"{report['submit_latency_median_ms']:.1f} ms, p99 {report['submit_latency_p99_ms']:.1f} ms"
     )
     print(
-        f"{args.samples:.0e}-sample job ({n_shards} shards): in-process {in_process:.2f} s, "
-        f"Celery concurrency 1 {walls[1]:.2f} s, concurrency 2 {walls[2]:.2f} s, "
-        f"speedup {report['speedup_2_over_1']:.2f}x (client wall, polling every 0.25 s); as "
-        f"recorded by the service {recorded[1]:.2f} s / {recorded[2]:.2f} s, "
-        f"{report['server_side_speedup']:.2f}x"
+        f"{args.samples:.0e}-sample job ({n_shards} shards), medians of {args.repeats}, as the "
+        f"service records them: in-process {med['in_process']:.2f} s, Celery concurrency 1 "
+        f"{med['celery_1']:.2f} s, concurrency 2 {med['celery_2']:.2f} s, speedup "
+        f"{speedup:.2f}x; the bare kernel in 2 processes vs 1 (this machine's ceiling): "
+        f"{ceiling:.2f}x, so {100 * speedup / ceiling:.0f} % of it; the reduction is "
+        f"{100 * report['reduction_share_of_work']:.0f} % of the job's work"
     )
     print(
-        f"overhead vs in-process (service-recorded time): {overhead:.2f} s per job, "
-        f"{1e3 * overhead / n_shards:.0f} ms per shard; a 1e5-sample design costs {cost_1e5:.2f} s"
+        f"overhead vs in-process (service-recorded time): {overhead:.2f} s for that job, "
+        f"{1e3 * overhead / n_shards:.0f} ms per shard against "
+        f"{1e3 * report['sampling_per_shard_s']:.0f} ms of sampling per shard; a 1e5-sample job "
+        f"(1 shard): {1e3 * fixed:.0f} ms over the in-process design, which costs "
+        f"{1e3 * cost_1e5:.0f} ms"
     )
     return 0
 

@@ -178,6 +178,10 @@ class ShardResult:
     block_sums: dict[tuple[str, str], np.ndarray]
     masks: dict[tuple[str, str], list[np.ndarray]]
     seconds: float = 0.0
+    #: stable positions of the sparse blocks, kept by :func:`run_shard` for storage
+    positions: dict[tuple[str, str], list[np.ndarray | None]] = field(
+        default_factory=dict, repr=False
+    )
 
     @property
     def counts(self) -> dict[tuple[str, str], int]:
@@ -200,13 +204,15 @@ class ShardResult:
         out = {}
         for (pt, kf), blocks in self.masks.items():
             counts = self.block_counts[pt, kf]
+            known = self.positions.get((pt, kf)) or [None] * len(blocks)
             bits, pos = [], []
-            for packed, count, length in zip(blocks, counts, lengths, strict=True):
+            for packed, count, length, at in zip(blocks, counts, lengths, known, strict=True):
                 if count == 0:
                     continue
                 if _is_sparse(int(count), length):
-                    unpacked = np.unpackbits(packed, count=length).view(bool)
-                    pos.append(np.flatnonzero(unpacked).astype(np.uint16))
+                    if at is None:
+                        at = np.flatnonzero(np.unpackbits(packed, count=length))
+                    pos.append(at.astype(np.uint16))
                 else:
                     bits.append(packed)
             out[f"bits/{pt}/{kf}"] = np.concatenate(bits) if bits else np.empty(0, np.uint8)
@@ -334,6 +340,7 @@ def run_shard(
     counts = {key: np.zeros(nb, np.int64) for key in config.designs}
     sums = {key: np.zeros((nb, 3)) for key in config.designs}
     masks: dict[tuple[str, str], list[np.ndarray]] = {key: [] for key in config.designs}
+    positions: dict[tuple[str, str], list] = {key: [] for key in config.designs}
     for i, block in enumerate(range(first_block, last_block)):
         specs = block_samples(config.space, config.seed, block, config.samples)
         size = specs.shape[1]
@@ -344,11 +351,14 @@ def run_shard(
                 stable[key][lo : lo + _CHUNK] = mask
                 sums[key][i] += chunk_sums  # chunks of a block in a fixed order
         for key, mask in stable.items():
-            counts[key][i] = np.count_nonzero(mask)
+            count = counts[key][i] = np.count_nonzero(mask)
             masks[key].append(np.packbits(mask))
+            sparse = 0 < count and _is_sparse(int(count), size)
+            positions[key].append(np.flatnonzero(mask) if sparse else None)
         if progress is not None:
             progress(1)
-    return ShardResult(first_block, last_block, counts, sums, masks, time.perf_counter() - t0)
+    seconds = time.perf_counter() - t0
+    return ShardResult(first_block, last_block, counts, sums, masks, seconds, positions)
 
 
 def _in_block_order(config: DesignConfig, parts: Sequence, what: str) -> list:

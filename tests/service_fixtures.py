@@ -10,6 +10,7 @@
 
 from __future__ import annotations
 
+import atexit
 import os
 import shutil
 import signal
@@ -120,6 +121,16 @@ def service_env(database_url: str, broker_url: str = "", **extra) -> dict:
     return env
 
 
+#: every worker started by this process: killed at exit if a test forgot to stop one
+_STARTED: list[Worker] = []
+
+
+@atexit.register
+def _kill_forgotten_workers() -> None:
+    for worker in _STARTED:
+        worker.kill()
+
+
 class Worker:
     """A real ``pidpole worker`` process (its own process group, so SIGKILL takes all)."""
 
@@ -136,6 +147,7 @@ class Worker:
             stderr=subprocess.STDOUT,
             start_new_session=True,
         )
+        _STARTED.append(self)
         deadline = time.time() + 60
         while time.time() < deadline:
             if "ready." in self.log.read_text(errors="replace"):

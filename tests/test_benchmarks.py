@@ -88,6 +88,8 @@ def test_service_benchmark_runs_at_small_size():
             "10",
             "--concurrency",
             "5",
+            "--repeats",
+            "1",
             "--json",
         ],
         capture_output=True,
@@ -97,6 +99,7 @@ def test_service_benchmark_runs_at_small_size():
     assert out.returncode == 0, out.stderr[-3000:]
     report = json.loads(out.stdout)
     assert report["shards"] == 3 and report["submit_latency_median_ms"] > 0
+    assert report["kernel_ceiling_2_over_1"] > 0 and 0 < report["reduction_share_of_work"] < 1
 
 
 def test_study_benchmark_runs_at_small_size():

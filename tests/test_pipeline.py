@@ -1,5 +1,6 @@
 """The design pipeline: sharding invariance, counts against brute force, the result document."""
 
+import dataclasses
 import itertools
 
 import numpy as np
@@ -168,6 +169,11 @@ def test_shard_results_round_trip_through_arrays():
     cfg = DesignConfig(BENCH["G5"], 3 * sampling.BLOCK_SIZE + 7, 4, PRESETS["published"])
     parts = [run_shard(cfg, a, b) for a, b in split_blocks(cfg.samples, 2)]
     back = [ShardResult.from_arrays(p.to_arrays(cfg.samples), cfg.samples) for p in parts]
+    for part in parts:  # the positions run_shard keeps are those the masks give
+        assert any(at is not None for ats in part.positions.values() for at in ats)
+        plain = dataclasses.replace(part, positions={})
+        for name, array in part.mask_arrays(cfg.samples).items():
+            np.testing.assert_array_equal(array, plain.mask_arrays(cfg.samples)[name])
     _same(reduce_shards(cfg, parts), reduce_shards(cfg, back))
     with pytest.raises(ValueError, match="cover"):
         reduce_shards(cfg, parts[:1])

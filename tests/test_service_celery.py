@@ -85,11 +85,11 @@ def test_sigkill_of_a_worker_mid_job_loses_and_duplicates_nothing(celery_service
     killed_at = client.get(f"/v1/jobs/{jid}").json()
     assert killed_at["status"] in ("running", "queued")
     assert killed_at["progress"]["done"] < total
-    Worker(worker.env).start()  # a worker comes back; unacknowledged tasks are redelivered
+    back = Worker(worker.env).start()  # a worker comes back; unacknowledged tasks redelivered
     try:
         job = wait(client, jid, timeout=240)
     finally:
-        pass
+        back.stop()
     assert job["status"] == "succeeded", job
     result = client.get(f"/v1/jobs/{jid}/result").json()
     lib = design(test_bench()["G9"], 6_000_000, 3, preset="published")
