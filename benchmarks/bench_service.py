@@ -80,6 +80,14 @@ def _server_seconds(job: dict) -> float:
     return (finished - created).total_seconds()
 
 
+def _orchestration(base: str, job: dict) -> float:
+    """Seconds of a job (one worker process) not spent computing: its recorded time minus
+    the compute time its own steps measured (shards, plan, summaries, final step). Unlike
+    the difference to an in-process run, it does not mix two runs of a noisy machine."""
+    timing = httpx.get(f"{base}/v1/jobs/{job['id']}/result", timeout=60).json()["timing"]
+    return _server_seconds(job) - timing["total_s"]
+
+
 def _kernel_block(blocks: int) -> float:
     from pidpole_core.pipeline import DesignConfig, run_shard
     from pidpole_core.sampling import PRESETS
@@ -142,7 +150,7 @@ def main(argv=None) -> int:
             key: []
             for key in (
                 *("in_process", "celery_1", "celery_2", "kernel_1", "kernel_2"),
-                *("small_in_process", "small_celery_1"),
+                *("small_in_process", "small_celery_1", "orchestration_1", "small_orchestration_1"),
             )
         }
         reduce_share = []
@@ -162,8 +170,10 @@ def main(argv=None) -> int:
                     _, job = _run_job(base, body)
                     runs[f"celery_{conc}"].append(_server_seconds(job))
                     if conc == 1:  # the fixed cost of a job: a small one, one shard
+                        runs["orchestration_1"].append(_orchestration(base, job))
                         _, small = _run_job(base, {**body, "samples": 100_000})
                         runs["small_celery_1"].append(_server_seconds(small))
+                        runs["small_orchestration_1"].append(_orchestration(base, small))
                 finally:
                     worker.stop()
             for procs, seconds in _kernel_ceiling(args.shard_samples).items():
@@ -205,6 +215,9 @@ def main(argv=None) -> int:
         * (1 - statistics.median(reduce_share))
         / n_shards,
         "overhead_small_job_s": fixed,
+        "orchestration_per_job_s": med["orchestration_1"],
+        "orchestration_per_shard_s": med["orchestration_1"] / n_shards,
+        "orchestration_small_job_s": med["small_orchestration_1"],
         "cost_of_1e5_samples_s": cost_1e5,
     }
     if args.json:
@@ -228,6 +241,12 @@ def main(argv=None) -> int:
         f"{1e3 * report['sampling_per_shard_s']:.0f} ms of sampling per shard; a 1e5-sample job "
         f"(1 shard): {1e3 * fixed:.0f} ms over the in-process design, which costs "
         f"{1e3 * cost_1e5:.0f} ms"
+    )
+    print(
+        f"orchestration (recorded time minus the compute the job's steps measured, one worker "
+        f"process): {report['orchestration_per_job_s']:.2f} s for that job = "
+        f"{1e3 * report['orchestration_per_shard_s']:.0f} ms per shard; "
+        f"{1e3 * report['orchestration_small_job_s']:.0f} ms for the 1e5-sample job"
     )
     return 0
 

@@ -170,11 +170,12 @@ def _pack(arrays: dict) -> bytes:
     return buf.getvalue()
 
 
-def _unpack(blob: bytes) -> dict:
+def _unpack(blob: bytes, keep: Callable[[str], bool] | None = None) -> dict:
+    """The arrays of a blob (those whose name ``keep`` accepts: the rest is never read)."""
     if not blob.startswith(b"PK"):  # stored before revision 0003: zlib-compressed
         blob = zlib.decompress(blob)
     with np.load(io.BytesIO(blob)) as z:
-        return {k: z[k] for k in z.files}
+        return {k: z[k] for k in z.files if keep is None or keep(k)}
 
 
 def _legacy_shard(arrays: dict, samples: int) -> ShardResult:
@@ -196,12 +197,18 @@ def _legacy_shard(arrays: dict, samples: int) -> ShardResult:
     return ShardResult(first, last, counts, sums, masks, float(arrays["seconds"][0]))
 
 
-def _shard_result(shard: Shard, samples: int, masks: bool = True) -> ShardResult:
+def _shard_result(
+    shard: Shard, samples: int, masks: bool = True, designs: dict[str, str] | None = None
+) -> ShardResult:
+    """A stored shard; ``designs`` (pole type -> Kp expression): decode only their masks."""
     if shard.stats is None:  # the old format: masks and counts in one compressed blob
         return _legacy_shard(_unpack(shard.blob), samples)
     arrays = _unpack(shard.stats)
     if masks:
-        arrays |= _unpack(shard.blob)
+        wanted = None if designs is None else {f"{pt}/{kf}" for pt, kf in designs.items()}
+        arrays |= _unpack(
+            shard.blob, None if wanted is None else lambda k: k.split("/", 1)[1] in wanted
+        )
     return ShardResult.from_arrays(arrays, samples)
 
 
@@ -306,7 +313,7 @@ def summarise_shard(url: str, job_id: str, index: int) -> bool:
         if not already:
             cfg = config_from_dict(job.config)
             plan = ReductionPlan.from_dict(job.plan)
-            result = _shard_result(shard, cfg.samples)
+            result = _shard_result(shard, cfg.samples, designs=plan.designs)
     if not already:
         masks = {pt: result.masks[pt, kf] for pt, kf in plan.designs.items()}
         part = summarise_part(cfg, plan, masks, result.first_block, result.last_block)
@@ -335,8 +342,11 @@ def summarise_shard(url: str, job_id: str, index: int) -> bool:
         )
         if claimed.rowcount == 1:
             return True
-        job = s.get(Job, job_id)
-        return already and job is not None and job.reduce_stage == "final" and job.result is None
+        if not already:
+            return False
+        stage = s.execute(select(Job.reduce_stage).where(Job.id == job_id)).scalar_one_or_none()
+        stored = s.execute(select(Result.job_id).where(Result.job_id == job_id)).first()
+        return stage == "final" and stored is None
 
 
 def reduce_job(url: str, job_id: str, dispatch_summaries: Callable[[str, list[int]], None]) -> bool:
