@@ -5,8 +5,8 @@ split into the same parts, so a distributed service runs almost all of it in par
 
 1. :func:`run_shard` evaluates a contiguous range of blocks and returns, per design (pole
    type x Kp expression) and per block, the stable count, the sums of the stable gains and a
-   packed bitmask of the stable samples (``N/8`` bytes per design whatever the stable
-   fraction).
+   packed bitmask of the stable samples (``N/8`` bytes per design in memory; stored as uint16
+   positions where fewer than 1/16 of a block's samples are stable).
 2. :func:`reduction_plan` (serial, cheap) selects per pole type the expression with the most
    stable samples and takes the robust centre from the block sums, added in block order.
 3. :func:`summarise_part` (per part, in parallel) regenerates the selected designs' stable
