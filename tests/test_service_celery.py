@@ -82,6 +82,16 @@ def test_sigkill_of_a_worker_mid_job_loses_and_duplicates_nothing(celery_service
         assert time.time() < deadline, "no progress"
         time.sleep(0.05)
     worker.kill()  # SIGKILL the whole worker (main process and children)
+    # the worst moment: it died holding kombu's restore lock (its scan runs every 2 s here)
+    import redis
+
+    from workers.celery_app import transport_options
+
+    options = transport_options(Settings(**settings))
+    held = redis.Redis.from_url(settings["broker_url"]).lock(
+        options["unacked_mutex_key"], timeout=options["unacked_mutex_expire"]
+    )
+    assert held.acquire(blocking=False)  # never released, as by the dead worker
     killed_at = client.get(f"/v1/jobs/{jid}").json()
     assert killed_at["status"] in ("running", "queued")
     assert killed_at["progress"]["done"] < total

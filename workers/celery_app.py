@@ -24,6 +24,24 @@ REDUCE_TASK = "pidpole.reduce"
 STUDY_TASK = "pidpole.reduce_study"
 
 
+def transport_options(settings: Settings) -> dict:
+    """kombu's Redis options: redelivery of the work of a dead worker."""
+    prefix = settings.queue_prefix
+    return {
+        "visibility_timeout": settings.visibility_timeout,
+        "unacked_restore_interval": max(1, min(10, settings.visibility_timeout // 2)),
+        "unacked_restore_throttle": 1,
+        # kombu keeps unacknowledged messages under fixed key names: prefix them like the
+        # queues, so deployments (or test runs) sharing a Redis database never share them
+        "unacked_key": f"{prefix}unacked",
+        "unacked_index_key": f"{prefix}unacked_index",
+        "unacked_mutex_key": f"{prefix}unacked_mutex",
+        # a worker killed while it held the restore lock stops every redelivery for the lock's
+        # lifetime (kombu's default: 300 s); the scan it guards takes milliseconds
+        "unacked_mutex_expire": min(300, max(2, settings.visibility_timeout)),
+    }
+
+
 def make_celery(settings: Settings) -> Celery:
     app = Celery("pidpole", broker=settings.broker_url or "memory://")
     app.conf.update(
@@ -51,11 +69,7 @@ def make_celery(settings: Settings) -> Celery:
         },
         # the work of a dead worker comes back after the visibility timeout: sweep for it at
         # least that often (kombu's default sweep runs every 10 s x 10 = 100 s)
-        broker_transport_options={
-            "visibility_timeout": settings.visibility_timeout,
-            "unacked_restore_interval": max(1, min(10, settings.visibility_timeout // 2)),
-            "unacked_restore_throttle": 1,
-        },
+        broker_transport_options=transport_options(settings),
         broker_connection_timeout=3,
         broker_connection_retry_on_startup=True,
         task_time_limit=settings.task_time_limit,
