@@ -229,6 +229,8 @@ def test_clients_see_only_the_documented_statuses(sqlite_url):
         with session_scope(sqlite_url) as s:  # pretend the job is in its reduction step
             s.get(Job, jid).status = "reducing"
         assert c.get(f"/v1/jobs/{jid}").json()["status"] == "running"
+        early = c.get(f"/v1/jobs/{jid}/result")  # the 409 names the status clients know
+        assert early.status_code == 409 and early.json()["detail"] == "job is running"
         assert c.get("/v1/jobs", params={"status": "running"}).json()["total"] == 1
         assert c.get("/v1/jobs", params={"status": "reducing"}).status_code == 422
 

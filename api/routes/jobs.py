@@ -27,7 +27,7 @@ from services.schemas import (
 from services.settings import Settings
 
 from ..deps import AUTH_RESPONSES, get_dispatcher, get_owner, get_session, get_settings
-from ..queries import owned_by, page, status_filter
+from ..queries import get_owned, owned_by, page, public_status, require_succeeded, status_filter
 
 router = APIRouter(prefix="/v1/jobs", tags=["jobs"], responses=AUTH_RESPONSES)
 
@@ -35,7 +35,7 @@ router = APIRouter(prefix="/v1/jobs", tags=["jobs"], responses=AUTH_RESPONSES)
 def _out(job: Job) -> JobOut:
     return JobOut(
         id=job.id,
-        status="running" if job.status == "reducing" else job.status,
+        status=public_status(job.status),
         progress=Progress(done=job.shards_done, total=job.n_shards),
         created_at=job.created_at,
         started_at=job.started_at,
@@ -53,10 +53,7 @@ def _unprocessable(loc: tuple, message: str) -> HTTPException:
 
 
 def _own_job(session: Session, job_id: str, owner: str | None) -> Job:
-    job = session.get(Job, job_id)
-    if job is None or job.owner != owner:  # other keys' jobs do not exist for the caller
-        raise HTTPException(status.HTTP_404_NOT_FOUND, f"no job {job_id}")
-    return job
+    return get_owned(session, Job, job_id, owner, "job")
 
 
 @router.post(
@@ -149,12 +146,6 @@ def get_job(
     return _out(_own_job(session, job_id, owner))
 
 
-def _finished(job: Job) -> None:
-    if job.status != "succeeded":
-        detail = f"job is {job.status}" + (f": {job.error}" if job.error else "")
-        raise HTTPException(status.HTTP_409_CONFLICT, detail)
-
-
 @router.get(
     "/{job_id}/result",
     response_model=ResultOut,
@@ -168,7 +159,7 @@ def get_result(
 ) -> dict:
     """The design document, identical to ``pidpole design --json``."""
     job = _own_job(session, job_id, owner)
-    _finished(job)
+    require_succeeded(job, "job")
     return job.result.document
 
 
@@ -195,7 +186,7 @@ def get_points(
 
     ``kp_from`` defaults to the expression selected for the pole type."""
     job = _own_job(session, job_id, owner)
-    _finished(job)
+    require_succeeded(job, "job")
     doc = job.result.document
     if pole_type not in doc["counts"]:
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"the job has no pole type {pole_type}")

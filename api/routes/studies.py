@@ -14,21 +14,17 @@ from services.settings import Settings
 from services.studies import cancel_study, create_study, fail_study
 
 from ..deps import AUTH_RESPONSES, get_dispatcher, get_owner, get_session, get_settings
-from ..queries import owned_by, page, status_filter
+from ..queries import get_owned, owned_by, page, public_status, require_succeeded, status_filter
 from .jobs import _unprocessable
 
 router = APIRouter(prefix="/v1/studies", tags=["studies"], responses=AUTH_RESPONSES)
-
-
-def _status(study: Study) -> str:
-    return "running" if study.status == "reducing" else study.status
 
 
 def _out(study: Study) -> StudyOut:
     done = sum(1 for j in study.jobs if j.status == "succeeded")
     return StudyOut(
         id=study.id,
-        status=_status(study),
+        status=public_status(study.status),
         progress=Progress(done=done, total=study.n_jobs),
         jobs={j.study_plant: j.id for j in study.jobs},
         created_at=study.created_at,
@@ -40,16 +36,7 @@ def _out(study: Study) -> StudyOut:
 
 
 def _own_study(session: Session, study_id: str, owner: str | None) -> Study:
-    study = session.get(Study, study_id)
-    if study is None or study.owner != owner:
-        raise HTTPException(status.HTTP_404_NOT_FOUND, f"no study {study_id}")
-    return study
-
-
-def _succeeded(study: Study) -> None:
-    if study.status != "succeeded":
-        detail = f"study is {_status(study)}" + (f": {study.error}" if study.error else "")
-        raise HTTPException(status.HTTP_409_CONFLICT, detail)
+    return get_owned(session, Study, study_id, owner, "study")
 
 
 @router.post(
@@ -162,7 +149,7 @@ def get_study_result(
 ) -> dict:
     """The study document, the same as ``pidpole study --json``."""
     study = _own_study(session, study_id, owner)
-    _succeeded(study)
+    require_succeeded(study, "study")
     return study.result.document
 
 
@@ -180,7 +167,7 @@ def get_study_report(
 ) -> HTMLResponse:
     """The HTML report (tables and embedded figures), as ``pidpole study --report``."""
     study = _own_study(session, study_id, owner)
-    _succeeded(study)
+    require_succeeded(study, "study")
     if study.result.report is None:
         raise HTTPException(status.HTTP_404_NOT_FOUND, "the study was submitted with report=false")
     return HTMLResponse(study.result.report)
