@@ -148,10 +148,11 @@ class Progress(BaseModel):
     total: int
 
 
-class JobOut(BaseModel):
+class _Lifecycle(BaseModel):
+    """What jobs and studies both report: identity, status, timestamps, why it failed."""
+
     id: str
     status: Status
-    progress: Progress
     created_at: datetime
     started_at: datetime | None = None
     finished_at: datetime | None = None
@@ -159,11 +160,18 @@ class JobOut(BaseModel):
     request: dict[str, Any]
 
 
-class JobPage(BaseModel):
-    items: list[JobOut]
+class _Page(BaseModel):
     total: int
     limit: int
     offset: int
+
+
+class JobOut(_Lifecycle):
+    progress: Progress
+
+
+class JobPage(_Page):
+    items: list[JobOut]
 
 
 class ResultOut(BaseModel):
@@ -183,14 +191,11 @@ class ResultOut(BaseModel):
     timing: dict[str, float]
 
 
-class PointsPage(BaseModel):
+class PointsPage(_Page):
     pole_type: PoleType
     kp_from: str | None
     columns: list[str]
     items: list[list[float]]
-    total: int
-    limit: int
-    offset: int
 
 
 class GainsIn(BaseModel):
@@ -287,23 +292,13 @@ class StudyIn(BaseModel):
         return out
 
 
-class StudyOut(BaseModel):
-    id: str
-    status: Status
+class StudyOut(_Lifecycle):
     progress: Progress = Field(description="design jobs finished of all")
     jobs: dict[str, str] = Field(description="plant name -> design job id")
-    created_at: datetime
-    started_at: datetime | None = None
-    finished_at: datetime | None = None
-    error: str | None = None
-    request: dict[str, Any]
 
 
-class StudyPage(BaseModel):
+class StudyPage(_Page):
     items: list[StudyOut]
-    total: int
-    limit: int
-    offset: int
 
 
 class StudyResultOut(BaseModel):
