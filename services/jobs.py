@@ -23,7 +23,6 @@ import logging
 import time
 import zlib
 from collections.abc import Callable
-from datetime import UTC, datetime
 
 import numpy as np
 from sqlalchemy import func, select, update
@@ -46,7 +45,7 @@ from pidpole_core.sampling import BLOCK_SIZE, PRESETS, n_blocks
 from pidpole_core.serialize import jsonable
 
 from .db import session_scope
-from .models import ACTIVE, FINISHED, Job, Result, Shard, Study
+from .models import ACTIVE, FINISHED, Job, Result, Shard, Study, end_run, utcnow
 from .schemas import JobIn
 
 log = logging.getLogger("pidpole.jobs")
@@ -58,10 +57,6 @@ class JobError(ValueError):
     def __init__(self, field: tuple[str, ...], message: str):
         super().__init__(message)
         self.field = field
-
-
-def _now() -> datetime:
-    return datetime.now(UTC)
 
 
 # -- configuration ---------------------------------------------------------------------------
@@ -217,13 +212,13 @@ def _start_job(s: Session, job: Job) -> None:
     s.execute(
         update(Job)
         .where(Job.id == job.id, Job.status == "queued")
-        .values(status="running", started_at=_now())
+        .values(status="running", started_at=utcnow())
     )
     if job.study_id is not None:  # the study runs from its first shard on
         s.execute(
             update(Study)
             .where(Study.id == job.study_id, Study.status == "queued")
-            .values(status="running", started_at=_now())
+            .values(status="running", started_at=utcnow())
         )
 
 
@@ -405,12 +400,7 @@ def reduce_job(url: str, job_id: str, dispatch_summaries: Callable[[str, list[in
             job = s.get(Job, job_id)
             if job is None or job.status in FINISHED:
                 return job is not None and job.result is not None
-            finished = s.execute(
-                update(Job)
-                .where(Job.id == job_id, Job.status.in_(ACTIVE))
-                .values(status="succeeded", finished_at=_now())
-            )
-            if finished.rowcount != 1:  # cancelled or failed meanwhile: keep that outcome
+            if not end_run(s, Job, job_id, "succeeded"):  # cancelled or failed meanwhile
                 return False
             s.add(Result(job_id=job_id, document=doc))
     except IntegrityError:  # a duplicate reduction got there first
@@ -421,36 +411,20 @@ def reduce_job(url: str, job_id: str, dispatch_summaries: Callable[[str, list[in
 def _fail_study_of(s: Session, job: Job, why: str) -> None:
     # a study cannot succeed without every one of its designs
     if job.study_id is not None:
-        s.execute(
-            update(Study)
-            .where(Study.id == job.study_id, Study.status.in_(ACTIVE))
-            .values(
-                status="failed", error=f"plant {job.study_plant}: {why}"[:2000], finished_at=_now()
-            )
-        )
+        end_run(s, Study, job.study_id, "failed", f"plant {job.study_plant}: {why}")
 
 
 def fail_job(url: str, job_id: str, message: str) -> None:
     with session_scope(url) as s:
-        failed = s.execute(
-            update(Job)
-            .where(Job.id == job_id, Job.status.in_(ACTIVE))
-            .values(status="failed", error=message[:2000], finished_at=_now())
-        )
-        job = s.get(Job, job_id)
-        if failed.rowcount == 1 and job is not None:
-            _fail_study_of(s, job, message)
+        if end_run(s, Job, job_id, "failed", message):
+            _fail_study_of(s, s.get(Job, job_id), message)
 
 
 def cancel_job(s: Session, job: Job) -> list[str]:
     """Mark the job cancelled; return the task ids of shards that have not run."""
-    done = s.execute(
-        update(Job)
-        .where(Job.id == job.id, Job.status.in_(ACTIVE))
-        .values(status="cancelled", finished_at=_now())
-    )
+    ended = end_run(s, Job, job.id, "cancelled")
     s.refresh(job)
-    if done.rowcount != 1:
+    if not ended:
         return []
     _fail_study_of(s, job, "its design job was cancelled")
     return [sh.task_id for sh in job.shards if sh.status != "done" and sh.task_id]

@@ -17,6 +17,7 @@ from sqlalchemy import (
     Text,
     TypeDecorator,
     UniqueConstraint,
+    update,
 )
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
@@ -24,8 +25,23 @@ FINISHED = ("succeeded", "failed", "cancelled")
 ACTIVE = ("queued", "running", "reducing")
 
 
-def _now() -> datetime:
+def utcnow() -> datetime:
     return datetime.now(UTC)
+
+
+def end_run(session, model, row_id: str, status: str, error: str | None = None) -> bool:
+    """Move an active job or study (``model``) to the final ``status``.
+
+    Conditional on the row still being active, so a concurrent cancellation, failure or
+    success is never overwritten; True when this call ended it.
+    """
+    values = {"status": status, "finished_at": utcnow()}
+    if error is not None:
+        values["error"] = error[:2000]
+    ended = session.execute(
+        update(model).where(model.id == row_id, model.status.in_(ACTIVE)).values(**values)
+    )
+    return ended.rowcount == 1
 
 
 def _new_id() -> str:
@@ -64,7 +80,7 @@ class Job(Base):
     n_shards: Mapped[int] = mapped_column(Integer)
     shards_done: Mapped[int] = mapped_column(Integer, default=0)
     error: Mapped[str | None] = mapped_column(Text, nullable=True)
-    created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=_now)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
     started_at: Mapped[datetime | None] = mapped_column(UTCDateTime(), nullable=True)
     finished_at: Mapped[datetime | None] = mapped_column(UTCDateTime(), nullable=True)
     # the study this job designs one plant of (None for a job submitted on its own)
@@ -112,7 +128,7 @@ class Result(Base):
 
     job_id: Mapped[str] = mapped_column(ForeignKey("jobs.id", ondelete="CASCADE"), primary_key=True)
     document: Mapped[dict] = mapped_column(JSON)
-    created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=_now)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
 
     job: Mapped[Job] = relationship(back_populates="result")
 
@@ -127,7 +143,7 @@ class Study(Base):
     config: Mapped[dict] = mapped_column(JSON)  # StudyConfig fields + plant parameters
     n_jobs: Mapped[int] = mapped_column(Integer)
     error: Mapped[str | None] = mapped_column(Text, nullable=True)
-    created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=_now)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
     started_at: Mapped[datetime | None] = mapped_column(UTCDateTime(), nullable=True)
     finished_at: Mapped[datetime | None] = mapped_column(UTCDateTime(), nullable=True)
 
@@ -145,6 +161,6 @@ class StudyResult(Base):
     )
     document: Mapped[dict] = mapped_column(JSON)
     report: Mapped[str | None] = mapped_column(Text, nullable=True)  # self-contained HTML
-    created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=_now)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
 
     study: Mapped[Study] = relationship(back_populates="result")

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable
-from datetime import UTC, datetime
 
 from sqlalchemy import select, update
 from sqlalchemy.exc import IntegrityError
@@ -32,14 +31,10 @@ from .jobs import (
     plant_from_dict,
     plant_to_dict,
 )
-from .models import ACTIVE, FINISHED, Job, Study, StudyResult
+from .models import ACTIVE, FINISHED, Job, Study, StudyResult, end_run
 from .schemas import JobIn, StudyIn
 
 log = logging.getLogger("pidpole.studies")
-
-
-def _now() -> datetime:
-    return datetime.now(UTC)
 
 
 def _config(study: Study) -> StudyConfig:
@@ -142,11 +137,7 @@ def after_job(url: str, job_id: str) -> str | None:
 
 def fail_study(url: str, study_id: str, message: str) -> None:
     with session_scope(url) as s:
-        s.execute(
-            update(Study)
-            .where(Study.id == study_id, Study.status.in_(ACTIVE))
-            .values(status="failed", error=message[:2000], finished_at=_now())
-        )
+        end_run(s, Study, study_id, "failed", message)
 
 
 def _designs(s: Session, study: Study, config: StudyConfig) -> dict[str, DesignResult]:
@@ -183,12 +174,7 @@ def reduce_study(url: str, study_id: str) -> None:
         report = render_report(result)
     try:
         with session_scope(url) as s:
-            finished = s.execute(
-                update(Study)
-                .where(Study.id == study_id, Study.status.in_(ACTIVE))
-                .values(status="succeeded", finished_at=_now())
-            )
-            if finished.rowcount != 1:  # cancelled or failed meanwhile
+            if not end_run(s, Study, study_id, "succeeded"):  # cancelled or failed meanwhile
                 return
             s.add(StudyResult(study_id=study_id, document=result.document, report=report))
     except IntegrityError:
@@ -197,13 +183,9 @@ def reduce_study(url: str, study_id: str) -> None:
 
 def cancel_study(s: Session, study: Study) -> list[tuple[str, list[str]]]:
     """Cancel the study and its unfinished jobs; ``(job id, task ids to revoke)`` pairs."""
-    done = s.execute(
-        update(Study)
-        .where(Study.id == study.id, Study.status.in_(ACTIVE))
-        .values(status="cancelled", finished_at=_now())
-    )
+    ended = end_run(s, Study, study.id, "cancelled")
     s.refresh(study)
-    if done.rowcount != 1:
+    if not ended:
         return []
     return [(job.id, cancel_job(s, job)) for job in study.jobs]
 
