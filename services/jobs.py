@@ -454,6 +454,26 @@ def pending(url: str) -> list[tuple[str, list[int], bool]]:
         ]
 
 
+def run_step(
+    step: Callable[[], object],
+    what: str,
+    of: str,
+    fail: Callable[[str], None],
+    transient: tuple[type[BaseException], ...],
+):
+    """``step()``'s value. Exceptions of the ``transient`` types propagate untouched (the
+    caller retries); any other error is recorded through ``fail("<what>: <error>")``, so a
+    failed job or study never hangs, and re-raised. ``of`` names the job or study in the log."""
+    try:
+        return step()
+    except transient:
+        raise
+    except Exception as exc:
+        log.exception("%s: %s failed", of, what)
+        fail(f"{what}: {type(exc).__name__}: {exc}")
+        raise
+
+
 def _execute_step(
     step: Callable[[], bool],
     what: str,
@@ -462,15 +482,8 @@ def _execute_step(
     dispatch_next: Callable[[str], None],
     transient: tuple[type[BaseException], ...],
 ) -> None:
-    try:
-        complete = step()
-    except transient:
-        raise
-    except Exception as exc:  # record why: a failed job never hangs
-        log.exception("job %s: %s failed", job_id, what)
-        fail_job(url, job_id, f"{what}: {type(exc).__name__}: {exc}")
-        raise
-    if complete:
+    fail = lambda message: fail_job(url, job_id, message)  # noqa: E731
+    if run_step(step, what, f"job {job_id}", fail, transient):
         # a failure to dispatch is not the job's failure: it stays active and is resumed
         dispatch_next(job_id)
 
@@ -515,13 +528,8 @@ def execute_reduce(
     ``on_finished(job_id)`` runs once the result is stored (also on a redelivery that finds
     it stored): the study hook that dispatches a study's reduction.
     """
-    try:
-        finished = reduce_job(url, job_id, dispatch_summaries)
-    except transient:
-        raise
-    except Exception as exc:
-        log.exception("job %s reduction failed", job_id)
-        fail_job(url, job_id, f"reduce: {type(exc).__name__}: {exc}")
-        raise
+    step = lambda: reduce_job(url, job_id, dispatch_summaries)  # noqa: E731
+    fail = lambda message: fail_job(url, job_id, message)  # noqa: E731
+    finished = run_step(step, "reduce", f"job {job_id}", fail, transient)
     if finished and on_finished is not None:
         on_finished(job_id)

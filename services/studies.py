@@ -30,6 +30,7 @@ from .jobs import (
     load_shards,
     plant_from_dict,
     plant_to_dict,
+    run_step,
 )
 from .models import ACTIVE, FINISHED, Job, Study, StudyResult, end_run
 from .schemas import JobIn, StudyIn
@@ -214,14 +215,9 @@ def pending_studies(url: str) -> list[str]:
 def execute_study_reduce(
     url: str, study_id: str, transient: tuple[type[BaseException], ...] = ()
 ) -> None:
-    try:
-        reduce_study(url, study_id)
-    except transient:
-        raise
-    except Exception as exc:
-        log.exception("study %s reduction failed", study_id)
-        fail_study(url, study_id, f"study reduce: {type(exc).__name__}: {exc}")
-        raise
+    step = lambda: reduce_study(url, study_id)  # noqa: E731
+    fail = lambda message: fail_study(url, study_id, message)  # noqa: E731
+    run_step(step, "study reduce", f"study {study_id}", fail, transient)
 
 
 def job_finished_hook(url: str, dispatch_study: Callable[[str], None]) -> Callable[[str], None]:
