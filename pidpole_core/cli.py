@@ -79,15 +79,26 @@ def _range(name: str):
     return check
 
 
+def _add_sampling_arguments(g, samples_help: str, preset: str, preset_help: str) -> None:
+    """--samples, --seed, --preset and --pole-types, shared by design and study."""
+    g.add_argument("--samples", type=int, default=100_000, help=samples_help)
+    g.add_argument("--seed", type=int, default=0, help="random seed (0)")
+    g.add_argument("--preset", choices=sorted(PRESETS), default=preset, help=preset_help)
+    g.add_argument(
+        "--pole-types",
+        type=_csv,
+        default=list(POLE_TYPES),
+        help="comma-separated subset of complex,real,mixed",
+    )
+
+
 def _add_design_arguments(d: argparse.ArgumentParser) -> None:
     g = d.add_argument_group("design")
-    g.add_argument("--samples", type=int, default=100_000, help="Monte Carlo samples (100000)")
-    g.add_argument("--seed", type=int, default=0, help="random seed (0)")
-    g.add_argument(
-        "--preset",
-        choices=sorted(PRESETS),
-        default="stated",
-        help="design box: stated (m,zc,wc in [1,10]x[1,5]x[1,10]) or published "
+    _add_sampling_arguments(
+        g,
+        "Monte Carlo samples (100000)",
+        "stated",
+        "design box: stated (m,zc,wc in [1,10]x[1,5]x[1,10]) or published "
         "(lower bounds 0); default stated",
     )
     for name, dest in (("m", "m"), ("zeta-cl", "zeta_cl"), ("omega-cl", "omega_cl")):
@@ -99,12 +110,6 @@ def _add_design_arguments(d: argparse.ArgumentParser) -> None:
             metavar=("LO", "HI"),
             help=f"override the preset's {dest} range",
         )
-    g.add_argument(
-        "--pole-types",
-        type=_csv,
-        default=list(POLE_TYPES),
-        help="comma-separated subset of complex,real,mixed",
-    )
     g.add_argument(
         "--kp-from",
         type=_csv,
@@ -287,19 +292,11 @@ def _build_parser() -> argparse.ArgumentParser:
         default=None,
         help="comma-separated test-bench plants (default all nine, G1..G9)",
     )
-    st.add_argument("--samples", type=int, default=100_000, help="samples per plant (100000)")
-    st.add_argument("--seed", type=int, default=0, help="random seed (0)")
-    st.add_argument(
-        "--preset",
-        choices=sorted(PRESETS),
-        default="published",
-        help="design box (published: the box the paper's numbers follow; default)",
-    )
-    st.add_argument(
-        "--pole-types",
-        type=_csv,
-        default=list(POLE_TYPES),
-        help="comma-separated subset of complex,real,mixed",
+    _add_sampling_arguments(
+        st,
+        "samples per plant (100000)",
+        "published",
+        "design box (published: the box the paper's numbers follow; default)",
     )
     st.add_argument(
         "--robustness-plants",
