@@ -6,7 +6,13 @@ from collections.abc import Callable
 
 import numpy as np
 
-__all__ = ["centroid_from_summary", "robust_centroid", "sq_distances", "subsample_indices"]
+__all__ = [
+    "centroid_from_summary",
+    "robust_centroid",
+    "sq_distances",
+    "sq_norms",
+    "subsample_indices",
+]
 
 #: Silhouette above which a k > 1 clustering is taken as real structure ("strong" in
 #: Kaufman & Rousseeuw's scale); a single convex blob cut by k-means scores well below it.
@@ -15,11 +21,15 @@ MODALITY_SUBSAMPLE = 3000
 _SILHOUETTE_SAMPLE = 1000
 
 
-def sq_distances(points: np.ndarray, centre: np.ndarray) -> np.ndarray:
-    """Squared distances of the rows of ``points`` (n, 3) to ``centre``, summed in a fixed
-    order per row, so a row's value never depends on the array it is part of."""
-    dev = points - centre
+def sq_norms(dev: np.ndarray) -> np.ndarray:
+    """Squared norms of the rows of ``dev`` (n, 3), summed in a fixed order per row, so a
+    row's value never depends on the array it is part of."""
     return dev[:, 0] * dev[:, 0] + dev[:, 1] * dev[:, 1] + dev[:, 2] * dev[:, 2]
+
+
+def sq_distances(points: np.ndarray, centre: np.ndarray) -> np.ndarray:
+    """Squared distances of the rows of ``points`` (n, 3) to ``centre`` (:func:`sq_norms`)."""
+    return sq_norms(points - centre)
 
 
 def subsample_indices(n: int, random_state: int) -> np.ndarray:

@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .centroid import centroid_from_summary, sq_distances, subsample_indices
+from .centroid import centroid_from_summary, sq_norms, subsample_indices
 from .delay import exact_stable_params
 from .gains import (
     FORMULAS,
@@ -281,16 +281,16 @@ def _design_gains(
     return _solve_columns(loop, d, tuple(kp_from))
 
 
-def _stable_sums(stable: np.ndarray, Kp, Ki, Kd) -> tuple[np.ndarray, np.ndarray]:
+def _stable_sums(stable: np.ndarray, Kp, Ki, Kd) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     idx = np.flatnonzero(stable)
-    return stable, np.array([Kp[idx].sum(), Ki[idx].sum(), Kd[idx].sum()])
+    return stable, idx, np.array([Kp[idx].sum(), Ki[idx].sum(), Kd[idx].sum()])
 
 
 def _stable_chunk(
     config: DesignConfig, loop: LoopPolynomial, check: LoopPolynomial, specs: np.ndarray
 ) -> dict[tuple[str, str], tuple[np.ndarray, np.ndarray]]:
-    """Stability of every design on one chunk of samples, with the sums of the stable gains
-    (the hot path)."""
+    """Stability of every design on one chunk of samples: ``(mask, stable indices, sums of the
+    stable gains)`` (the hot path)."""
     out = {}
     if config.stability == "exact":
         g = config.plant
@@ -345,16 +345,18 @@ def run_shard(
         specs = block_samples(config.space, config.seed, block, config.samples)
         size = specs.shape[1]
         stable = {key: np.empty(size, dtype=bool) for key in config.designs}
+        at = {key: [] for key in config.designs}
         for lo in range(0, size, _CHUNK):
             part = _stable_chunk(config, loop, check, specs[:, lo : lo + _CHUNK])
-            for key, (mask, chunk_sums) in part.items():
+            for key, (mask, idx, chunk_sums) in part.items():
                 stable[key][lo : lo + _CHUNK] = mask
+                at[key].append(idx + lo)
                 sums[key][i] += chunk_sums  # chunks of a block in a fixed order
         for key, mask in stable.items():
-            count = counts[key][i] = np.count_nonzero(mask)
+            count = counts[key][i] = sum(len(idx) for idx in at[key])
             masks[key].append(np.packbits(mask))
             sparse = 0 < count and _is_sparse(int(count), size)
-            positions[key].append(np.flatnonzero(mask) if sparse else None)
+            positions[key].append(np.concatenate(at[key]) if sparse else None)
         if progress is not None:
             progress(1)
     seconds = time.perf_counter() - t0
@@ -601,7 +603,7 @@ def summarise_part(
         gains = rows[:, 3:]
         centre = plan.centre[pt]
         dev = gains - centre
-        d2[pt].append(sq_distances(gains, centre))
+        d2[pt].append(sq_norms(dev))
         sq_dev[pt][block - first_block] = np.sum(dev * dev, axis=0)
         offset = plan.block_offsets[pt][block]
         lo, hi = np.searchsorted(wanted[pt], [offset, offset + rows.shape[0]])
@@ -641,15 +643,25 @@ def finish_reduction(
 
     ``stats`` are the merged shard statistics (its masks may be empty); ``points_of(pt)``
     returns the selected design's stable rows ``(n, 6)`` and is called only for a multimodal
-    stable set. Without it the masks in ``stats`` are used.
+    stable set. Without it the points the summaries kept are used, else the masks in
+    ``stats``.
     """
     t0 = time.perf_counter()
     summaries = _in_block_order(config, summaries, "summaries")
+    points = {}  # the regenerated rows the summaries kept (in-process designs)
+    for part in summaries:
+        for key, rows in (part.points or {}).items():
+            points.setdefault(key, []).append(rows)
+    points = {key: np.vstack(rows) for key, rows in points.items()}
+    for rows in points.values():
+        rows.flags.writeable = False
     if points_of is None:
 
         def points_of(pt: str) -> np.ndarray:
-            kf = plan.selected[pt]
-            return stable_points(config, stats.masks[pt, kf], pt, kf)
+            key = (pt, plan.selected[pt])
+            if key in points:
+                return points[key]
+            return stable_points(config, stats.masks[key], *key)
 
     robust: dict[str, dict | None] = {}
     for pt in config.pole_types:
@@ -685,13 +697,6 @@ def finish_reduction(
         "clustering_s": clustering,
         "total_s": stats.seconds + clustering,
     }
-    points = {}
-    for part in summaries:
-        for key, rows in (part.points or {}).items():
-            points.setdefault(key, []).append(rows)
-    points = {key: np.vstack(rows) for key, rows in points.items()}
-    for rows in points.values():
-        rows.flags.writeable = False
     return DesignResult(config, stats.counts, plan.selected, robust, timing, stats.masks, points)
 
 
@@ -707,15 +712,7 @@ def reduce_shards(config: DesignConfig, shards: Sequence[ShardResult]) -> Design
         a, b = shard.first_block, shard.last_block
         masks = {pt: merged.masks[pt, kf][a:b] for pt, kf in plan.designs.items()}
         summaries.append(summarise_part(config, plan, masks, a, b, keep_points=True))
-    points = {}
-    for part in summaries:
-        for (pt, _), rows in part.points.items():
-            points.setdefault(pt, []).append(rows)
-
-    def points_of(pt: str) -> np.ndarray:
-        return np.vstack(points[pt])
-
-    return finish_reduction(config, plan, merged, summaries, points_of)
+    return finish_reduction(config, plan, merged, summaries)
 
 
 def design(

@@ -18,6 +18,7 @@ Every step takes IDs and reads what it needs from the database:
 
 from __future__ import annotations
 
+import functools
 import io
 import logging
 import time
@@ -388,11 +389,15 @@ def reduce_job(url: str, job_id: str, dispatch_summaries: Callable[[str, list[in
         stats = _merge(cfg, [_shard_result(sh, cfg.samples, masks=False) for sh in shards])
         summaries = [PartSummary.from_arrays(_unpack(sh.summary)) for sh in shards]
 
-    def points_of(pt: str) -> np.ndarray:  # only for a multimodal stable set
+    @functools.cache
+    def masks() -> dict:  # read once, and only for a multimodal stable set
         with session_scope(url) as s:
             _, parts = load_shards(s, s.get(Job, job_id))
+        return _merge(cfg, parts).masks
+
+    def points_of(pt: str) -> np.ndarray:
         kf = plan.selected[pt]
-        return stable_points(cfg, _merge(cfg, parts).masks[pt, kf], pt, kf)
+        return stable_points(cfg, masks()[pt, kf], pt, kf)
 
     doc = jsonable(finish_reduction(cfg, plan, stats, summaries, points_of).to_dict())
     try:
