@@ -12,7 +12,11 @@ x-pidpole-env: &pidpole-env
 services:
   redis:
     image: redis:7-alpine
-    command: ["redis-server", "--save", "", "--appendonly", "no"]
+    # append-only persistence: a restarted broker keeps its queues (the recovery sweep covers
+    # what it loses anyway)
+    command: ["redis-server", "--appendonly", "yes", "--appendfsync", "everysec"]
+    volumes:
+      - redisdata:/data
     healthcheck:
       test: ["CMD", "redis-cli", "ping"]
       interval: 5s
@@ -82,3 +86,4 @@ services:
 
 volumes:
   pgdata:
+  redisdata:

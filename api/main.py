@@ -9,12 +9,14 @@ from contextlib import asynccontextmanager
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+from sqlalchemy import exc as sa_exc
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from pidpole_core import __version__
 from services.dispatch import Dispatcher
 from services.errors import InvalidRequest, QueueUnavailable, TooManyActive
 from services.migrate import upgrade
+from services.recovery import Sweeper
 from services.settings import Settings, get_settings
 
 from .routes import convert, evaluate, health, identify, jobs, plants, rules, studies
@@ -26,10 +28,20 @@ def make_dispatcher(settings: Settings) -> Dispatcher:
     if settings.embedded:
         from services.dispatch import EmbeddedDispatcher
 
-        return EmbeddedDispatcher(settings.database_url, settings.embedded_workers)
+        return EmbeddedDispatcher(
+            settings.database_url, settings.embedded_workers, settings.heartbeat_interval
+        )
     from workers.dispatch import CeleryDispatcher
 
     return CeleryDispatcher(settings)
+
+
+def database_problem(exc: BaseException) -> str:
+    """What is wrong with the database, in one line for users (no internals)."""
+    text = str(getattr(exc, "orig", None) or exc).lower()
+    if "no such table" in text or ("relation" in text and "does not exist" in text):
+        return "the database has no pidpole schema: run `pidpole migrate`"
+    return "the database is unavailable; try again shortly"
 
 
 def create_app(settings: Settings | None = None, *, migrate: bool | None = None) -> FastAPI:
@@ -41,10 +53,13 @@ def create_app(settings: Settings | None = None, *, migrate: bool | None = None)
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         if migrate if migrate is not None else settings.embedded:
             upgrade(settings.database_url)
-        app.state.dispatcher = make_dispatcher(settings)
-        app.state.dispatcher.resume()
+        dispatcher = make_dispatcher(settings)
+        app.state.dispatcher = dispatcher
+        # the recovery sweep: at start-up it resumes what a previous process left unfinished
+        sweeper = Sweeper(dispatcher, settings, lease=not settings.embedded).start()
         yield
-        app.state.dispatcher.shutdown()
+        sweeper.stop()
+        dispatcher.shutdown()
 
     app = FastAPI(
         title="pidpole",
@@ -113,6 +128,19 @@ def create_app(settings: Settings | None = None, *, migrate: bool | None = None)
         return JSONResponse(
             status_code=503,
             content={"detail": str(exc), **exc.record},
+            headers={"Retry-After": "5"},
+        )
+
+    @app.exception_handler(sa_exc.ProgrammingError)
+    @app.exception_handler(sa_exc.OperationalError)
+    @app.exception_handler(sa_exc.InterfaceError)
+    @app.exception_handler(sa_exc.TimeoutError)
+    async def _database(_request: Request, exc: Exception) -> JSONResponse:
+        # the database is down or has no schema: say which, never a traceback
+        log.warning("database error: %s", str(exc).splitlines()[0][:300])
+        return JSONResponse(
+            status_code=503,
+            content={"detail": database_problem(exc)},
             headers={"Retry-After": "5"},
         )
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from functools import lru_cache
@@ -18,8 +19,32 @@ def normalise_url(url: str) -> str:
     return url
 
 
-@lru_cache(maxsize=8)
+_ENGINES: dict[str, Engine] = {}  # the most recently made last
+_LOCK = threading.Lock()
+_KEEP = 8
+
+
 def get_engine(url: str) -> Engine:
+    """The engine of ``url`` (one per URL and process)."""
+    with _LOCK:
+        engine = _ENGINES.get(url)
+        if engine is None:
+            engine = _ENGINES[url] = _create(url)
+            while len(_ENGINES) > _KEEP:  # forgotten, closed once unused (as lru_cache did)
+                del _ENGINES[next(iter(_ENGINES))]
+        return engine
+
+
+def dispose_engines() -> None:
+    """Close every engine's connections and forget them (before dropping a database)."""
+    with _LOCK:
+        for engine in _ENGINES.values():
+            engine.dispose()
+        _ENGINES.clear()
+        get_sessionmaker.cache_clear()
+
+
+def _create(url: str) -> Engine:
     url = normalise_url(url)
     if url.startswith("sqlite"):
         engine = create_engine(url, connect_args={"check_same_thread": False, "timeout": 30})
@@ -33,7 +58,15 @@ def get_engine(url: str) -> Engine:
             cur.close()
 
         return engine
-    return create_engine(url, pool_pre_ping=True)
+    # a server that does not answer is an error within seconds (503), not a hang
+    return create_engine(url, pool_pre_ping=True, connect_args={"connect_timeout": 5})
+
+
+def after_fork() -> None:
+    """In a forked child: drop the parent's pooled connections without closing them (they
+    are the parent's), so the child opens its own (SQLAlchemy's pooling-with-fork recipe)."""
+    for engine in list(_ENGINES.values()):
+        engine.dispose(close=False)
 
 
 @lru_cache(maxsize=8)

@@ -1,30 +1,51 @@
-"""Where job steps run: the :class:`Dispatcher` protocol, and the embedded executor (a pool of
-threads in the API process running the same step functions as the Celery workers; numpy
-releases the GIL in the kernels)."""
+"""Where job steps run: the :class:`Dispatcher` protocol, the bookkeeping every dispatcher
+shares (:class:`BaseDispatcher`), and the embedded executor (a pool of threads in the API
+process running the same step functions as the Celery workers; numpy releases the GIL in the
+kernels)."""
 
 from __future__ import annotations
 
 import logging
+import threading
+import time
+from collections.abc import Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass, field
 from typing import Protocol
 
-from .jobs import pending_jobs
-from .steps import reduce_job_task, sample_shard_task, summarise_shard_task
-from .studies import pending_studies, reduce_study_task
+from .steps import run_unit
+from .units import Unit, new_task_id, record_dispatch
 
 log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class Census:
+    """What an executor holds now: task ids waiting in its queues, and those delivered to a
+    worker with the time (epoch seconds) of delivery. ``complete``: nothing runs elsewhere, so
+    a unit is alive exactly when its task id is here (the embedded executor)."""
+
+    queued: frozenset[str] = frozenset()
+    delivered: dict[str, float] = field(default_factory=dict)
+    complete: bool = False
 
 
 class Dispatcher(Protocol):
     """Sends job and study steps to whatever runs them (threads here, Celery workers)."""
 
     kind: str
+    url: str
+    heartbeat_interval: float
 
-    def submit_shards(self, job_id: str, indices: list[int]) -> dict[int, str | None]:
-        """Queue the sampling of these shards; their task ids (``None`` where untracked)."""
+    def submit(self, units: Sequence[Unit]) -> None:
+        """Record and queue these units of work."""
         ...
 
-    def submit_summaries(self, job_id: str, indices: list[int]) -> None:
+    def submit_shards(self, job_id: str, indices: Sequence[int]) -> None:
+        """Queue the sampling of these shards."""
+        ...
+
+    def submit_summaries(self, job_id: str, indices: Sequence[int]) -> None:
         """Queue these shards' parts of the reduction."""
         ...
 
@@ -44,95 +65,119 @@ class Dispatcher(Protocol):
         """Whether work can be queued now, and a short reason."""
         ...
 
-    def resume(self) -> int:
-        """Re-dispatch work a previous process left unfinished; how many jobs and studies."""
+    def census(self) -> Census | None:
+        """What is queued or running now; ``None`` when that cannot be known (broker down)."""
         ...
 
     def shutdown(self) -> None: ...
 
 
-class EmbeddedDispatcher:
+class BaseDispatcher:
+    """The shared part: each unit's task id is stored (:func:`services.units.record_dispatch`)
+    before its message is sent; subclasses send (:meth:`_send`)."""
+
+    kind = "base"
+
+    def __init__(self, url: str, heartbeat_interval: float = 10.0):
+        self.url = url
+        self.heartbeat_interval = heartbeat_interval
+
+    def _expect(self, task_ids: Sequence[str]) -> None:
+        """Called with the ids before they are recorded (the embedded census lists them)."""
+
+    def _send(self, unit: Unit, task_id: str) -> None:
+        raise NotImplementedError
+
+    def _forget(self, task_ids: Sequence[str]) -> None:
+        """The ids were expected but their recording failed."""
+
+    def submit(self, units: Sequence[Unit]) -> None:
+        ids = {u: new_task_id() for u in units}
+        self._expect(list(ids.values()))
+        try:
+            record_dispatch(self.url, ids)
+        except Exception:
+            self._forget(list(ids.values()))
+            raise
+        for unit in units:
+            self._send(unit, ids[unit])
+
+    def submit_shards(self, job_id: str, indices: Sequence[int]) -> None:
+        self.submit([Unit("shard", job_id, int(i)) for i in indices])
+
+    def submit_summaries(self, job_id: str, indices: Sequence[int]) -> None:
+        self.submit([Unit("summary", job_id, int(i)) for i in indices])
+
+    def submit_reduce(self, job_id: str) -> None:
+        self.submit([Unit("reduce", job_id)])
+
+    def submit_study_reduce(self, study_id: str) -> None:
+        self.submit([Unit("study", study_id)])
+
+
+class EmbeddedDispatcher(BaseDispatcher):
     """Runs jobs in-process with ``workers`` threads."""
 
     kind = "embedded"
 
-    def __init__(self, url: str, workers: int = 2):
-        self.url = url
+    def __init__(self, url: str, workers: int = 2, heartbeat_interval: float = 10.0):
+        super().__init__(url, heartbeat_interval)
         self.pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="pidpole-job")
-        self._futures: dict[tuple[str, int], Future[None]] = {}
+        self._lock = threading.Lock()
+        self._futures: dict[str, tuple[Unit, Future[None]]] = {}
+        self._queued: set[str] = set()
+        self._running: dict[str, float] = {}
+        self._closed = False
 
-    def _shard(self, job_id: str, index: int) -> None:
+    def _run(self, unit: Unit, task_id: str) -> None:
+        with self._lock:
+            self._queued.discard(task_id)
+            self._running[task_id] = time.time()
         try:
-            sample_shard_task(self.url, job_id, index, self)
-        except Exception:  # computation errors are recorded on the job
-            log.debug("job %s shard %s raised", job_id, index, exc_info=True)
+            run_unit(unit, self)
+        except Exception:  # recorded on the job, or transient: the recovery sweep retries
+            log.debug("%s raised", unit.key, exc_info=True)
         finally:
-            self._futures.pop((job_id, index), None)
+            with self._lock:
+                self._running.pop(task_id, None)
+                self._futures.pop(task_id, None)
 
-    def _summary(self, job_id: str, index: int) -> None:
+    def _expect(self, task_ids: Sequence[str]) -> None:
+        with self._lock:
+            self._queued.update(task_ids)
+
+    def _forget(self, task_ids: Sequence[str]) -> None:
+        with self._lock:
+            self._queued.difference_update(task_ids)
+
+    def _send(self, unit: Unit, task_id: str) -> None:
         try:
-            summarise_shard_task(self.url, job_id, index, self)
-        except Exception:  # recorded on the job
-            log.debug("job %s summary %s raised", job_id, index, exc_info=True)
-
-    def _reduce(self, job_id: str) -> None:
-        try:
-            reduce_job_task(self.url, job_id, self)
-        except Exception:  # recorded on the job
-            log.debug("job %s reduction raised", job_id, exc_info=True)
-
-    def _study(self, study_id: str) -> None:
-        try:
-            reduce_study_task(self.url, study_id)
-        except Exception:  # recorded on the study
-            log.debug("study %s reduction raised", study_id, exc_info=True)
-
-    def submit_shards(self, job_id: str, indices: list[int]) -> dict[int, str | None]:
-        for i in indices:
-            self._futures[job_id, i] = self.pool.submit(self._shard, job_id, i)
-        return dict.fromkeys(indices)
-
-    def submit_summaries(self, job_id: str, indices: list[int]) -> None:
-        try:
-            for i in indices:
-                self.pool.submit(self._summary, job_id, i)
-        except RuntimeError:  # shutting down: the job stays 'reducing' and resumes at start-up
-            log.info("job %s: reduction deferred to the next start", job_id)
-
-    def submit_reduce(self, job_id: str) -> None:
-        try:
-            self.pool.submit(self._reduce, job_id)
-        except RuntimeError:  # shutting down: the job stays 'reducing' and resumes at start-up
-            log.info("job %s: reduction deferred to the next start", job_id)
-
-    def submit_study_reduce(self, study_id: str) -> None:
-        try:
-            self.pool.submit(self._study, study_id)
-        except RuntimeError:  # shutting down: resumed at the next start
-            log.info("study %s: reduction deferred to the next start", study_id)
+            future = self.pool.submit(self._run, unit, task_id)
+        except RuntimeError:  # shutting down: the unit stays recorded; the next start resumes it
+            with self._lock:
+                self._queued.discard(task_id)
+            log.info("%s deferred to the next start", unit.key)
+            return
+        with self._lock:
+            if not future.done():
+                self._futures[task_id] = (unit, future)
 
     def revoke(self, job_id: str, task_ids: list[str]) -> None:
-        for (jid, _), fut in list(self._futures.items()):
-            if jid == job_id:
-                fut.cancel()  # not started yet; running shards see the cancelled status
+        with self._lock:
+            futures = [(tid, f) for tid, (u, f) in self._futures.items() if u.job_id == job_id]
+        for tid, future in futures:
+            if future.cancel():  # not started yet; running shards see the cancelled status
+                with self._lock:
+                    self._queued.discard(tid)
+                    self._futures.pop(tid, None)
 
     def ready(self) -> tuple[bool, str]:
         return True, "embedded"
 
-    def resume(self) -> int:
-        count = 0
-        for job in pending_jobs(self.url):
-            if job.sampled:
-                self.submit_reduce(job.id)
-            else:
-                self.submit_shards(job.id, job.shards_todo)
-            count += 1
-        for study_id in pending_studies(self.url):
-            self.submit_study_reduce(study_id)
-            count += 1
-        if count:
-            log.info("resumed %d unfinished job(s)", count)
-        return count
+    def census(self) -> Census:
+        with self._lock:
+            return Census(frozenset(self._queued), dict(self._running), complete=True)
 
     def shutdown(self) -> None:
+        self._closed = True
         self.pool.shutdown(wait=False, cancel_futures=True)

@@ -7,10 +7,23 @@ import logging
 from collections.abc import Callable
 from typing import Any, TypeVar
 
+from sqlalchemy import exc as sa_exc
+
 log = logging.getLogger(__name__)
 
 #: exception types a step lets through for its caller to retry (the broker's, the database's)
 Transient = tuple[type[BaseException], ...]
+
+#: the database's faults that pass (a connection refused or dropped, a lock or pool timeout):
+#: never a job's failure; the step is retried, or re-dispatched by the recovery sweep
+TRANSIENT: Transient = (
+    sa_exc.OperationalError,
+    sa_exc.InterfaceError,
+    sa_exc.DisconnectionError,
+    sa_exc.TimeoutError,
+    ConnectionError,
+    TimeoutError,
+)
 _T = TypeVar("_T")
 
 

@@ -1,4 +1,4 @@
-"""A job's lifecycle in the database: create (with its shards), start, fail, cancel, resume.
+"""A job's lifecycle in the database: create (with its shards), start, fail, cancel.
 
 The steps that compute are in :mod:`services.steps`; how shard data is stored in
 :mod:`services.storage`.
@@ -6,9 +6,7 @@ The steps that compute are in :mod:`services.steps`; how shard data is stored in
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
-from sqlalchemy import select, update
+from sqlalchemy import update
 from sqlalchemy.orm import Session
 
 from pidpole_core.pipeline import DesignConfig, design_config
@@ -16,8 +14,9 @@ from pidpole_core.sampling import BLOCK_SIZE, DesignSpace, n_blocks
 
 from .db import session_scope
 from .errors import InvalidRequest
-from .models import ACTIVE, Job, Shard, Study, end_run, utcnow
+from .models import Job, Shard, Study, end_run, utcnow
 from .schemas import JobIn
+from .units import job_task_ids
 
 
 def build_config(job_in: JobIn) -> DesignConfig:
@@ -95,31 +94,10 @@ def fail_job(url: str, job_id: str, message: str) -> None:
 
 
 def cancel_job(s: Session, job: Job) -> list[str]:
-    """Mark the job cancelled; return the task ids of shards that have not run."""
+    """Mark the job cancelled; return the task ids last sent for its units (to revoke)."""
     ended = end_run(s, Job, job.id, "cancelled")
     s.refresh(job)
     if not ended:
         return []
     _fail_study_of(s, job, "its design job was cancelled")
-    return [sh.task_id for sh in job.shards if sh.status != "done" and sh.task_id]
-
-
-@dataclass(frozen=True)
-class PendingJob:
-    """An unfinished job: the shards still to sample, or (all sampled) its reduction."""
-
-    id: str
-    shards_todo: list[int]
-
-    @property
-    def sampled(self) -> bool:
-        return not self.shards_todo
-
-
-def pending_jobs(url: str) -> list[PendingJob]:
-    """Unfinished jobs, for resuming the work of a previous process."""
-    with session_scope(url) as s:
-        jobs = s.execute(select(Job).where(Job.status.in_(ACTIVE))).scalars().all()
-        return [
-            PendingJob(j.id, [sh.index for sh in j.shards if sh.status != "done"]) for j in jobs
-        ]
+    return job_task_ids(s, job.id)

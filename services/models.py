@@ -110,6 +110,10 @@ class Job(Base):
     # is done; stage "summarising" while the shards' summaries run, "final" once claimed
     plan: Mapped[dict | None] = mapped_column(JSON(none_as_null=True), nullable=True)
     reduce_stage: Mapped[str | None] = mapped_column(String(16), nullable=True)
+    # recovery (services.recovery): when work of this job was first found lost since its last
+    # progress, and how many units of work were re-dispatched in all
+    stalled_since: Mapped[datetime | None] = mapped_column(UTCDateTime(), nullable=True)
+    recoveries: Mapped[int] = mapped_column(Integer, default=0, server_default="0")
 
     shards: Mapped[list[Shard]] = relationship(
         back_populates="job", order_by="Shard.index", cascade="all, delete-orphan"
@@ -129,7 +133,6 @@ class Shard(Base):
     first_block: Mapped[int] = mapped_column(Integer)
     last_block: Mapped[int] = mapped_column(Integer)
     status: Mapped[str] = mapped_column(String(16), default="queued")  # queued|done
-    task_id: Mapped[str | None] = mapped_column(String(64), nullable=True)
     attempts: Mapped[int] = mapped_column(Integer, default=0)
     seconds: Mapped[float | None] = mapped_column(Float, nullable=True)
     # npz of the stable masks (the column kept its first name, "blob")
@@ -165,6 +168,8 @@ class Study(Base):
     created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
     started_at: Mapped[datetime | None] = mapped_column(UTCDateTime(), nullable=True)
     finished_at: Mapped[datetime | None] = mapped_column(UTCDateTime(), nullable=True)
+    stalled_since: Mapped[datetime | None] = mapped_column(UTCDateTime(), nullable=True)
+    recoveries: Mapped[int] = mapped_column(Integer, default=0, server_default="0")
 
     jobs: Mapped[list[Job]] = relationship(order_by="Job.study_plant")
     result: Mapped[StudyResult | None] = relationship(
@@ -183,3 +188,22 @@ class StudyResult(Base):
     created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
 
     study: Mapped[Study] = relationship(back_populates="result")
+
+
+class Task(Base):
+    """The last dispatch of one unit of work (a shard's sampling or summary, a job's or a
+    study's reduction) and the heartbeat of whoever runs it: what the recovery sweep compares
+    with the broker's contents. ``key`` names the unit (:class:`services.units.Unit`)."""
+
+    __tablename__ = "tasks"
+
+    key: Mapped[str] = mapped_column(String(96), primary_key=True)
+    job_id: Mapped[str | None] = mapped_column(
+        ForeignKey("jobs.id", ondelete="CASCADE"), index=True, nullable=True
+    )
+    study_id: Mapped[str | None] = mapped_column(
+        ForeignKey("studies.id", ondelete="CASCADE"), index=True, nullable=True
+    )
+    task_id: Mapped[str] = mapped_column(String(64))
+    dispatched_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
+    heartbeat_at: Mapped[datetime | None] = mapped_column(UTCDateTime(), nullable=True)

@@ -29,8 +29,39 @@ class Settings(BaseSettings):
     max_active_jobs_per_key: int = Field(8, ge=1, description="queued+running jobs per key")
     embedded_workers: int = Field(2, ge=1, description="threads of the in-process executor")
     queue_prefix: str = Field("", description="prefix of the Celery queue names")
-    visibility_timeout: int = Field(3600, ge=1, description="seconds before Redis redelivers")
+    visibility_timeout: int = Field(
+        3600,
+        ge=1,
+        description="seconds before Redis redelivers an unacknowledged task (the last resort: "
+        "the recovery sweep finds a dead worker's tasks by their missing heartbeat first)",
+    )
     task_time_limit: int = Field(3600, ge=1, description="hard time limit of one task, s")
+    sweep_interval: float = Field(
+        15.0, gt=0, description="seconds between recovery sweeps (lost work is re-dispatched)"
+    )
+    heartbeat_interval: float = Field(
+        10.0, gt=0, description="seconds between the heartbeats of a running step"
+    )
+    heartbeat_timeout: float = Field(
+        60.0,
+        gt=0,
+        description="seconds without a heartbeat after which a delivered step counts as lost",
+    )
+    stall_timeout: float = Field(
+        1800.0,
+        gt=0,
+        description="seconds a job or study may keep losing work without progress before it "
+        "fails with the reason",
+    )
+    outage_tolerance: float = Field(
+        600.0,
+        ge=0,
+        description="seconds a worker retries a step through a database or broker outage "
+        "before giving it up to the recovery sweep",
+    )
+    retry_backoff_max: float = Field(
+        30.0, gt=0, description="longest wait between two retries of a step, s"
+    )
 
     @property
     def keys(self) -> list[str]:

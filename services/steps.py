@@ -13,8 +13,8 @@ Every step takes IDs and reads what it needs from the database:
   unique), and a step that finds its work already done sends the next step again, so a
   redelivered or retried task never leaves a job waiting for a message that was lost.
 
-The ``*_task`` functions are what a queue runs: the step, its deterministic error recorded on
-the job, and the next step dispatched.
+:func:`run_unit` is what a queue runs: the step under its heartbeat, its deterministic error
+recorded on the job, and the next step dispatched.
 """
 
 from __future__ import annotations
@@ -44,10 +44,11 @@ from pidpole_core.serialize import jsonable
 
 from . import studies
 from .db import session_scope
-from .errors import Transient, run_step
+from .errors import TRANSIENT, Transient, run_step
 from .jobs import fail_job, start_job
 from .models import ACTIVE, FINISHED, Job, Result, Shard, changed, end_run, utcnow
 from .storage import job_shards, load_design, load_shards, pack, shard_result, unpack
+from .units import Unit, heartbeat
 
 if TYPE_CHECKING:
     from .dispatch import Dispatcher
@@ -92,7 +93,8 @@ def sample_shard(url: str, job_id: str, index: int) -> bool:
             .select_from(Shard)
             .where(Shard.job_id == job_id, Shard.status == "done")
         ).scalar_one()
-        s.execute(update(Job).where(Job.id == job_id).values(shards_done=done))
+        # progress: whatever the recovery sweep found stalled is moving again
+        s.execute(update(Job).where(Job.id == job_id).values(shards_done=done, stalled_since=None))
         claim = (
             update(Job)
             .where(Job.id == job_id, Job.status.in_(("queued", "running")), Job.n_shards == done)
@@ -132,6 +134,7 @@ def summarise_shard(url: str, job_id: str, index: int) -> bool:
                 .where(Shard.job_id == job_id, Shard.index == index, Shard.summary.is_(None))
                 .values(summary=blob)
             )
+            s.execute(update(Job).where(Job.id == job_id).values(stalled_since=None))
     with session_scope(url) as s:
         done = s.execute(
             select(func.count())
@@ -180,7 +183,10 @@ def reduce_job(url: str, job_id: str, dispatch_summaries: Callable[[str, list[in
                 update(Job)
                 .where(Job.id == job_id, Job.status.in_(ACTIVE))
                 .values(
-                    status="reducing", plan=jsonable(plan.to_dict()), reduce_stage="summarising"
+                    status="reducing",
+                    plan=jsonable(plan.to_dict()),
+                    reduce_stage="summarising",
+                    stalled_since=None,
                 )
             )
             todo = list(range(job.n_shards))
@@ -239,36 +245,36 @@ def _job_step(
     return run_step(step, what, f"job {job_id}", lambda m: fail_job(url, job_id, m), transient)
 
 
-def sample_shard_task(
-    url: str, job_id: str, index: int, dispatcher: Dispatcher, transient: Transient = ()
-) -> None:
-    """Sample a shard; dispatch the reduction when it was the last one.
+def run_unit(unit: Unit, dispatcher: Dispatcher, transient: Transient = TRANSIENT) -> None:
+    """Run one unit of work under its heartbeat, then dispatch what it made due.
 
-    Exceptions of the ``transient`` types propagate untouched (the caller retries); any other
-    error is recorded on the job, which fails with the reason, and re-raised.
+    Exceptions of the ``transient`` types propagate untouched (the caller retries, and the
+    recovery sweep re-dispatches what is given up); any other error is recorded on the job or
+    study, which fails with the reason, and re-raised. A failure to dispatch the next step is
+    not the job's failure either: the job stays active and the sweep finds the step due.
     """
-    step = functools.partial(sample_shard, url, job_id, index)
-    if _job_step(step, f"shard {index}", url, job_id, transient):
-        # a failure to dispatch is not the job's failure: it stays active and is resumed
+    url = dispatcher.url
+    with heartbeat(url, unit, dispatcher.heartbeat_interval):
+        if unit.kind == "study":
+            studies.reduce_study_task(url, unit.owner_id, transient)
+            return
+        job_id, index = unit.owner_id, unit.index
+        if unit.kind == "shard":
+            assert index is not None
+            step = functools.partial(sample_shard, url, job_id, index)
+        elif unit.kind == "summary":
+            assert index is not None
+            step = functools.partial(summarise_shard, url, job_id, index)
+        else:
+            step = functools.partial(reduce_job, url, job_id, dispatcher.submit_summaries)
+        due = _job_step(step, unit.describe(), url, job_id, transient)
+    if not due:
+        return
+    if unit.kind != "reduce":
         dispatcher.submit_reduce(job_id)
-
-
-def summarise_shard_task(
-    url: str, job_id: str, index: int, dispatcher: Dispatcher, transient: Transient = ()
-) -> None:
-    """Summarise a shard; dispatch the final reduction when it was the last one."""
-    step = functools.partial(summarise_shard, url, job_id, index)
-    if _job_step(step, f"reduce (shard {index})", url, job_id, transient):
-        dispatcher.submit_reduce(job_id)
-
-
-def reduce_job_task(
-    url: str, job_id: str, dispatcher: Dispatcher, transient: Transient = ()
-) -> None:
-    """Advance the reduction; once the result is stored (also on a redelivery that finds it
-    stored), dispatch the study reduction when this was the study's last job."""
-    step = functools.partial(reduce_job, url, job_id, dispatcher.submit_summaries)
-    if _job_step(step, "reduce", url, job_id, transient):
-        study_id = studies.after_job(url, job_id)
-        if study_id is not None:
-            dispatcher.submit_study_reduce(study_id)
+        return
+    # the result is stored (also on a redelivery that finds it stored): the study reduction
+    # when this was the study's last job
+    study_id = studies.after_job(url, job_id)
+    if study_id is not None:
+        dispatcher.submit_study_reduce(study_id)

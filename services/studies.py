@@ -23,7 +23,7 @@ from pidpole_core.study import StudyConfig, analyse
 from .db import session_scope
 from .errors import InvalidRequest, Transient, run_step
 from .jobs import cancel_job, create_job
-from .models import ACTIVE, FINISHED, Job, Study, StudyResult, changed, end_run
+from .models import FINISHED, Job, Study, StudyResult, changed, end_run
 from .schemas import JobIn, StudyIn
 from .storage import load_design
 
@@ -182,27 +182,6 @@ def cancel_study(s: Session, study: Study) -> list[tuple[str, list[str]]]:
     if not ended:
         return []
     return [(job.id, cancel_job(s, job)) for job in study.jobs]
-
-
-def pending_studies(url: str) -> list[str]:
-    """Studies due for their reduction (for resuming): claimed without a stored result, or
-    with every job succeeded but never claimed (the process stopped in between)."""
-    with session_scope(url) as s:
-        active = s.execute(select(Study).where(Study.status.in_(ACTIVE))).scalars().all()
-        due = []
-        for study in active:
-            if study.status != "reducing":
-                if not study.jobs or any(j.status != "succeeded" for j in study.jobs):
-                    continue
-                claim = (
-                    update(Study)
-                    .where(Study.id == study.id, Study.status.in_(("queued", "running")))
-                    .values(status="reducing")
-                )
-                if changed(s, claim) != 1:
-                    continue
-            due.append(study.id)
-        return due
 
 
 def reduce_study_task(url: str, study_id: str, transient: Transient = ()) -> None:

@@ -58,9 +58,7 @@ def _dispatch(
     and raise :class:`QueueUnavailable`."""
     try:
         for job in jobs:
-            ids = dispatcher.submit_shards(job.id, [sh.index for sh in job.shards])
-            for sh in job.shards:
-                sh.task_id = ids.get(sh.index)
+            dispatcher.submit_shards(job.id, [sh.index for sh in job.shards])
     except Exception as exc:  # broker down: say so, keep the record, run nothing
         session.rollback()
         fail(f"broker unavailable at submission, nothing ran: {type(exc).__name__}")

@@ -1,25 +1,69 @@
 """Celery application: explicit queues ``sampling`` and ``reduce``; tasks take job IDs.
 
-Delivery is at-least-once (``acks_late``, ``reject_on_worker_lost``, prefetch 1): a task whose
-worker dies is redelivered, and the shard and reduce steps are idempotent, so a redelivery
-never duplicates points or results.
+Delivery is at-least-once (``acks_late``, ``reject_on_worker_lost``, prefetch 1) and every step
+is idempotent, so a redelivery never duplicates points or results. A step retries through a
+database or broker outage with capped, jittered backoff for up to ``outage_tolerance`` seconds,
+then gives up; every worker's main process runs the recovery sweep (:mod:`services.recovery`),
+which dispatches again what was given up, lost by the broker or held by a dead worker.
 """
 
 from __future__ import annotations
 
-from celery import Celery
+import logging
+import random
+import time
+from typing import Any, ClassVar
+
+from celery import Celery, bootsteps
 from celery.signals import worker_process_init
 from kombu import Exchange, Queue
 from kombu.exceptions import OperationalError as BrokerError
-from sqlalchemy.exc import OperationalError as DatabaseError
 
+from services import db
+from services.errors import TRANSIENT as DATABASE_TRANSIENT
+from services.recovery import Sweeper
 from services.settings import Settings, get_settings
-from services.steps import reduce_job_task, sample_shard_task, summarise_shard_task
-from services.studies import reduce_study_task
+from services.steps import run_unit
+from services.units import Kind, Unit
 
-from .dispatch import REDUCE_TASK, SHARD_TASK, STUDY_TASK, SUMMARY_TASK, CeleryDispatcher
+from .dispatch import (
+    REDUCE_TASK,
+    SHARD_TASK,
+    STUDY_TASK,
+    SUMMARY_TASK,
+    CeleryDispatcher,
+    redis_options,
+)
 
-TRANSIENT = (DatabaseError, BrokerError, ConnectionError)
+log = logging.getLogger(__name__)
+
+TRANSIENT: tuple[type[BaseException], ...] = (*DATABASE_TRANSIENT, BrokerError)
+
+
+class RecoveryStep(bootsteps.StartStopStep):
+    """The recovery sweep in the worker's main process, on Celery's timer (the thread that
+    forks the pool processes: no lock of another thread is ever copied into a child)."""
+
+    requires: ClassVar[set[str]] = {"celery.worker.components:Timer"}
+
+    def __init__(self, worker: Any, **kwargs: Any) -> None:
+        self.tref: Any = None
+        self.sweeper: Sweeper | None = None
+
+    def start(self, worker: Any) -> None:
+        settings = get_settings_for(worker.app)
+        self.sweeper = Sweeper(CeleryDispatcher(settings, worker.app), settings, lease=True)
+        self.tref = worker.timer.call_repeatedly(
+            settings.sweep_interval, self.sweeper.sweep_once, priority=10
+        )
+
+    def stop(self, worker: Any) -> None:
+        if self.tref is not None:
+            self.tref.cancel()
+
+
+def get_settings_for(app: Celery) -> Settings:
+    return getattr(app, "pidpole_settings", None) or get_settings()
 
 
 def transport_options(settings: Settings) -> dict:
@@ -37,11 +81,14 @@ def transport_options(settings: Settings) -> dict:
         # a worker killed while it held the restore lock stops every redelivery for the lock's
         # lifetime (kombu's default: 300 s); the scan it guards takes milliseconds
         "unacked_mutex_expire": min(300, max(2, settings.visibility_timeout)),
+        # a frozen Redis (accepting, never answering) is an error within seconds, not a hang
+        **redis_options(),
     }
 
 
 def make_celery(settings: Settings) -> Celery:
     app = Celery("pidpole", broker=settings.broker_url or "memory://")
+    app.pidpole_settings = settings
     app.conf.update(
         task_acks_late=True,
         task_reject_on_worker_lost=True,
@@ -77,40 +124,49 @@ def make_celery(settings: Settings) -> Celery:
         accept_content=["json"],
         worker_hijack_root_logger=False,
     )
-    url = settings.database_url
-    retry = {
-        "autoretry_for": TRANSIENT,
-        "retry_backoff": True,
-        "retry_backoff_max": 60,
-        "max_retries": 8,
-        "acks_late": True,
-    }
-
     # steps published from inside a task use kombu's default publishing retries: a failure
     # is transient, and the task retries
     dispatcher = CeleryDispatcher(settings, app, retry_policy=None)
 
-    @app.task(name=SHARD_TASK, **retry)
-    def sample_shard(job_id: str, index: int) -> None:
-        sample_shard_task(url, job_id, int(index), dispatcher, transient=TRANSIENT)
+    def task(name: str, kind: Kind) -> None:
+        @app.task(name=name, bind=True, acks_late=True, max_retries=None)
+        def run(self: Any, owner_id: str, index: int | None = None, first_try: float = 0.0):
+            unit = Unit(kind, owner_id, None if index is None else int(index))
+            first = first_try or time.time()
+            try:
+                run_unit(unit, dispatcher, transient=TRANSIENT)
+            except TRANSIENT as exc:
+                waited = time.time() - first
+                if waited >= settings.outage_tolerance:
+                    # acknowledged and gone: the recovery sweep dispatches it again
+                    log.warning(
+                        "%s: gave up after %.0f s of %s; left to the recovery sweep",
+                        unit.key,
+                        waited,
+                        type(exc).__name__,
+                    )
+                    return
+                delay = min(settings.retry_backoff_max, 2.0**self.request.retries)
+                delay *= random.uniform(0.5, 1.0)  # jitter: the retries of an outage spread
+                raise self.retry(exc=exc, countdown=delay, kwargs={"first_try": first}) from None
 
-    @app.task(name=SUMMARY_TASK, **retry)
-    def summarise_shard(job_id: str, index: int) -> None:
-        summarise_shard_task(url, job_id, int(index), dispatcher, transient=TRANSIENT)
-
-    @app.task(name=REDUCE_TASK, **retry)
-    def reduce(job_id: str) -> None:
-        reduce_job_task(url, job_id, dispatcher, transient=TRANSIENT)
-
-    @app.task(name=STUDY_TASK, **retry)
-    def reduce_study(study_id: str) -> None:
-        reduce_study_task(url, study_id, transient=TRANSIENT)
-
+    kinds: tuple[tuple[str, Kind], ...] = (
+        (SHARD_TASK, "shard"),
+        (SUMMARY_TASK, "summary"),
+        (REDUCE_TASK, "reduce"),
+        (STUDY_TASK, "study"),
+    )
+    for name, kind in kinds:
+        task(name, kind)
+    app.steps["worker"].add(RecoveryStep)
     return app
 
 
 @worker_process_init.connect
 def _preload(**_kwargs) -> None:
+    # the pool process was forked from the main one, which sweeps: its pooled database
+    # connections belong to the parent
+    db.after_fork()
     # scikit-learn takes ~1 s to import: pay it when a worker process starts, not inside the
     # first reduction of every job
     import sklearn.cluster

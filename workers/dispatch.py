@@ -1,10 +1,14 @@
-"""Dispatch of job steps to Celery workers through the broker (a :class:`Dispatcher`)."""
+"""Dispatch of job steps to Celery workers through the broker (a :class:`Dispatcher`), and the
+broker's census for the recovery sweep."""
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+import json
+from typing import TYPE_CHECKING, Any, cast
 
+from services.dispatch import BaseDispatcher, Census
 from services.settings import Settings
+from services.units import Unit
 
 if TYPE_CHECKING:
     from celery import Celery
@@ -14,11 +18,22 @@ SUMMARY_TASK = "pidpole.summarise_shard"
 REDUCE_TASK = "pidpole.reduce"
 STUDY_TASK = "pidpole.reduce_study"
 
+#: the task of each kind of unit
+TASKS = {"shard": SHARD_TASK, "summary": SUMMARY_TASK, "reduce": REDUCE_TASK, "study": STUDY_TASK}
+
 #: publishing from the API fails fast when the broker is down: it answers 503, never hangs
 FAST_RETRY = {"max_retries": 1, "interval_start": 0, "interval_step": 0.2, "interval_max": 0.2}
 
+#: seconds any one Redis command may take (a frozen broker is an error, not a hang)
+SOCKET_TIMEOUT = 5.0
 
-class CeleryDispatcher:
+
+def redis_options() -> dict[str, Any]:
+    """Socket timeouts of every connection to Redis (kombu's, and the census's)."""
+    return {"socket_timeout": SOCKET_TIMEOUT, "socket_connect_timeout": 3.0}
+
+
+class CeleryDispatcher(BaseDispatcher):
     """Sends steps as Celery tasks: shards and summaries to the sampling queue, reductions to
     the reduce queue. ``retry_policy`` is kombu's for publishing (``None``: its default, as the
     workers use)."""
@@ -31,6 +46,7 @@ class CeleryDispatcher:
         app: Celery | None = None,
         retry_policy: dict[str, Any] | None = FAST_RETRY,
     ):
+        super().__init__(settings.database_url, settings.heartbeat_interval)
         if app is None:
             from .celery_app import make_celery
 
@@ -41,22 +57,15 @@ class CeleryDispatcher:
             {"retry": True, "retry_policy": retry_policy} if retry_policy else {}
         )
 
-    def _send(self, name: str, args: tuple[Any, ...], queue: str) -> str:
-        return str(self.app.send_task(name, args=args, queue=queue, **self._publish).id)
-
-    def submit_shards(self, job_id: str, indices: list[int]) -> dict[int, str | None]:
-        q = self.settings.sampling_queue
-        return {i: self._send(SHARD_TASK, (job_id, int(i)), q) for i in indices}
-
-    def submit_summaries(self, job_id: str, indices: list[int]) -> None:
-        for i in indices:
-            self._send(SUMMARY_TASK, (job_id, int(i)), self.settings.sampling_queue)
-
-    def submit_reduce(self, job_id: str) -> None:
-        self._send(REDUCE_TASK, (job_id,), self.settings.reduce_queue)
-
-    def submit_study_reduce(self, study_id: str) -> None:
-        self._send(STUDY_TASK, (study_id,), self.settings.reduce_queue)
+    def _send(self, unit: Unit, task_id: str) -> None:
+        if unit.kind in ("shard", "summary"):
+            args: tuple[Any, ...] = (unit.owner_id, int(unit.index or 0))
+            queue = self.settings.sampling_queue
+        else:
+            args, queue = (unit.owner_id,), self.settings.reduce_queue
+        self.app.send_task(
+            TASKS[unit.kind], args=args, queue=queue, task_id=task_id, **self._publish
+        )
 
     def revoke(self, job_id: str, task_ids: list[str]) -> None:
         if task_ids:
@@ -67,11 +76,56 @@ class CeleryDispatcher:
             with self.app.connection_for_write() as conn:
                 conn.ensure_connection(max_retries=1, timeout=2)
             return True, "broker reachable"
-        except Exception as exc:  # any failure to connect means not ready
-            return False, f"broker unreachable: {type(exc).__name__}"
+        except Exception:  # any failure to connect means not ready
+            return False, "unreachable"
 
-    def resume(self) -> int:
-        return 0  # the broker keeps unacknowledged work; workers redeliver it
+    def census(self) -> Census | None:
+        """The task ids in the Redis queues and in kombu's unacknowledged set (delivered to a
+        worker, with the time of delivery); ``None`` when Redis does not answer or the broker
+        is not Redis."""
+        url = self.settings.broker_url
+        if not url.startswith(("redis://", "rediss://", "unix://")):
+            return None
+        import redis
+
+        from .celery_app import transport_options
+
+        options = transport_options(self.settings)
+        client = redis.Redis.from_url(url, **redis_options())
+        try:
+            queued: set[str] = set()
+            queues = (self.settings.sampling_queue, self.settings.reduce_queue)
+            # kombu keeps priorities 3, 6, 9 in lists of their own ("<queue>\x06\x16<n>")
+            for key in [q for q in queues] + [f"{q}\x06\x16{p}" for q in queues for p in (3, 6, 9)]:
+                for start in range(0, 10**9, 1000):
+                    chunk = client.lrange(key, start, start + 999)
+                    queued.update(filter(None, map(_message_id, chunk)))
+                    if len(chunk) < 1000:
+                        break
+            index = client.zrange(options["unacked_index_key"], 0, -1, withscores=True)
+            scores = {tag: float(score) for tag, score in cast(list[tuple[Any, Any]], index)}
+            delivered: dict[str, float] = {}
+            for tag, raw in client.hscan_iter(options["unacked_key"], count=1000):
+                try:
+                    tid = _message_id(json.loads(raw)[0])
+                except (ValueError, TypeError, IndexError):
+                    continue
+                if tid:
+                    delivered[tid] = float(scores.get(tag, 0.0))
+        except redis.RedisError:
+            return None
+        finally:
+            client.close()
+        return Census(frozenset(queued), delivered)
 
     def shutdown(self) -> None:
         pass
+
+
+def _message_id(message: bytes | str | dict[str, Any]) -> str | None:
+    """The task id in a kombu message (JSON text, or the decoded dictionary)."""
+    try:
+        doc = json.loads(message) if isinstance(message, (bytes, str)) else message
+        return str(doc["headers"]["id"])
+    except (ValueError, TypeError, KeyError):
+        return None

@@ -14,10 +14,8 @@ the numerical tests alone).
 
 from __future__ import annotations
 
+import contextlib
 import os
-import shutil
-import subprocess
-import time
 import uuid
 from pathlib import Path
 
@@ -27,7 +25,7 @@ from sqlalchemy.engine import make_url
 
 from tests.helpers import require
 
-from .helpers import free_port
+from .helpers import RedisProcess
 
 _HERE = Path(__file__).parent
 
@@ -55,9 +53,9 @@ def pg_url():
     with engine.connect() as conn:
         conn.execute(text(f'CREATE DATABASE "{name}"'))
     yield admin.set(database=name).render_as_string(hide_password=False)
-    from services.db import get_engine
+    from services.db import dispose_engines
 
-    get_engine.cache_clear()  # close pooled connections before dropping
+    dispose_engines()  # close pooled connections before dropping
     with engine.connect() as conn:
         conn.execute(text(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)'))
     engine.dispose()
@@ -72,35 +70,12 @@ def redis_server():
     try:
         redis.Redis.from_url(url, socket_connect_timeout=1).ping()
     except Exception:
-        binary = shutil.which("redis-server")
-        require(binary is not None, f"Redis not reachable at {url} and no redis-server binary")
-        assert binary is not None
-        port = free_port()
-        proc = subprocess.Popen(
-            [
-                binary,
-                "--port",
-                str(port),
-                "--bind",
-                "127.0.0.1",
-                "--save",
-                "",
-                "--appendonly",
-                "no",
-            ],
-            stdout=subprocess.DEVNULL,
-        )
-        url = f"redis://127.0.0.1:{port}/13"
-        for _ in range(50):
-            try:
-                redis.Redis.from_url(url).ping()
-                break
-            except Exception:
-                time.sleep(0.1)
+        proc = RedisProcess(db=13)
+        require(proc.binary is not None, f"Redis not reachable at {url} and no redis-server")
+        url = proc.start().url
     yield url
     if proc is not None:
-        proc.terminate()
-        proc.wait(10)
+        proc.kill()
 
 
 @pytest.fixture
@@ -127,18 +102,31 @@ def database_url(request, tmp_path):
     if request.param == "sqlite":
         yield f"sqlite:///{tmp_path / 'pidpole.db'}"
         return
-    base = request.getfixturevalue("pg_url")
+    with fresh_database(request.getfixturevalue("pg_url")) as url:
+        yield url
+
+
+@pytest.fixture
+def pg_database(pg_url):
+    """A fresh PostgreSQL database of its own (for tests that need PostgreSQL only)."""
+    with fresh_database(pg_url) as url:
+        yield url
+
+
+@contextlib.contextmanager
+def fresh_database(base: str):
     # a fresh database per test: the tests must not see each other's jobs
     admin = make_url(base)
     name = f"{admin.database}_{uuid.uuid4().hex[:6]}"
     engine = create_engine(admin, isolation_level="AUTOCOMMIT")
     with engine.connect() as conn:
         conn.execute(text(f'CREATE DATABASE "{name}"'))
-    url = admin.set(database=name).render_as_string(hide_password=False)
-    yield url
-    from services.db import get_engine
+    try:
+        yield admin.set(database=name).render_as_string(hide_password=False)
+    finally:
+        from services.db import dispose_engines
 
-    get_engine.cache_clear()
-    with engine.connect() as conn:
-        conn.execute(text(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)'))
-    engine.dispose()
+        dispose_engines()
+        with engine.connect() as conn:
+            conn.execute(text(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)'))
+        engine.dispose()

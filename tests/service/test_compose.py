@@ -44,3 +44,15 @@ def test_compose_environment_is_in_step_with_the_settings():
     dockerfile = (ROOT / "Dockerfile").read_text()
     for package in ("pidpole_core", "services", "api", "workers"):
         assert re.search(rf"COPY {package}\b", dockerfile), package
+
+
+def test_compose_ships_redis_with_append_only_persistence():
+    # issue 13: a broker restarted with --appendonly no lost every queued message
+    command = yaml.safe_load((ROOT / "docker-compose.yml").read_text())["services"]["redis"][
+        "command"
+    ]
+    assert command[command.index("--appendonly") + 1] == "yes"
+    assert (
+        "redisdata:/data"
+        in yaml.safe_load((ROOT / "docker-compose.yml").read_text())["services"]["redis"]["volumes"]
+    )

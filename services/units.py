@@ -1,0 +1,149 @@
+"""Units of work and their bookkeeping: what was sent for each, and who is running it.
+
+A unit is one idempotent step of a job or a study: a shard's sampling (``shard``), a shard's
+part of the reduction (``summary``), a job's reduction (``reduce``, planning or finishing) or a
+study's reduction (``study``). Before a message is sent for a unit, :func:`record_dispatch`
+stores its task id in the ``tasks`` table; while a unit runs, :func:`heartbeat` refreshes its
+``heartbeat_at``. The recovery sweep (:mod:`services.recovery`) compares these rows with what
+the broker holds to find work that is neither queued nor running.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import uuid
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass
+from typing import Literal
+
+from sqlalchemy import select, update
+from sqlalchemy.orm import Session
+
+from .db import session_scope
+from .models import Task, utcnow
+
+log = logging.getLogger(__name__)
+
+Kind = Literal["shard", "summary", "reduce", "study"]
+
+
+@dataclass(frozen=True)
+class Unit:
+    """One step of a job (``shard``/``summary`` of shard ``index``, ``reduce``) or a study."""
+
+    kind: Kind
+    owner_id: str  # the job's id, or the study's for kind "study"
+    index: int | None = None
+
+    @property
+    def key(self) -> str:
+        tail = "" if self.index is None else f":{self.index}"
+        return f"{self.kind}:{self.owner_id}{tail}"
+
+    @property
+    def job_id(self) -> str | None:
+        return None if self.kind == "study" else self.owner_id
+
+    @property
+    def study_id(self) -> str | None:
+        return self.owner_id if self.kind == "study" else None
+
+    def describe(self) -> str:
+        if self.kind == "shard":
+            return f"shard {self.index}"
+        if self.kind == "summary":
+            return f"reduce (shard {self.index})"
+        return "study reduce" if self.kind == "study" else "reduce"
+
+
+def _insert_for(s: Session):
+    """The dialect's INSERT with ``ON CONFLICT`` (SQLite and PostgreSQL both have it)."""
+    if s.get_bind().dialect.name == "postgresql":
+        from sqlalchemy.dialects.postgresql import insert as pg_insert
+
+        return pg_insert
+    from sqlalchemy.dialects.sqlite import insert as sqlite_insert
+
+    return sqlite_insert
+
+
+def new_task_id() -> str:
+    return str(uuid.uuid4())
+
+
+def record_dispatch(url: str, ids: Mapping[Unit, str]) -> None:
+    """Store each unit's new task id (replacing its previous dispatch) and commit, before
+    anything is sent: a message never runs without its row."""
+    if not ids:
+        return
+    now = utcnow()
+    rows = [
+        {
+            "key": u.key,
+            "job_id": u.job_id,
+            "study_id": u.study_id,
+            "task_id": tid,
+            "dispatched_at": now,
+        }
+        for u, tid in ids.items()
+    ]
+    with session_scope(url) as s:
+        insert = _insert_for(s)
+        for start in range(0, len(rows), 500):
+            stmt = insert(Task).values(rows[start : start + 500])
+            # a unit dispatched again keeps its heartbeat: a running copy stays visible
+            s.execute(
+                stmt.on_conflict_do_update(
+                    index_elements=[Task.key],
+                    set_={"task_id": stmt.excluded.task_id, "dispatched_at": now},
+                )
+            )
+
+
+def task_rows(s: Session, keys: Sequence[str]) -> dict[str, Task]:
+    """The ``tasks`` rows of these unit keys."""
+    rows: dict[str, Task] = {}
+    for start in range(0, len(keys), 500):  # bounded IN lists
+        chunk = keys[start : start + 500]
+        rows.update(
+            {t.key: t for t in s.execute(select(Task).where(Task.key.in_(chunk))).scalars()}
+        )
+    return rows
+
+
+def job_task_ids(s: Session, job_id: str) -> list[str]:
+    """The task ids last sent for the job's units (for revoking them)."""
+    return list(s.execute(select(Task.task_id).where(Task.job_id == job_id)).scalars())
+
+
+def _beat(url: str, key: str) -> None:
+    with session_scope(url) as s:
+        s.execute(update(Task).where(Task.key == key).values(heartbeat_at=utcnow()))
+
+
+@contextmanager
+def heartbeat(url: str, unit: Unit, interval: float) -> Iterator[None]:
+    """Refresh the unit's heartbeat now and every ``interval`` seconds while the block runs
+    (from a daemon thread; a failed beat is only logged: the step itself reports errors)."""
+    try:
+        _beat(url, unit.key)
+    except Exception:  # the step will meet the same fault and report it
+        log.debug("heartbeat of %s failed", unit.key, exc_info=True)
+    stop = threading.Event()
+
+    def run() -> None:
+        while not stop.wait(interval):
+            try:
+                _beat(url, unit.key)
+            except Exception:
+                log.debug("heartbeat of %s failed", unit.key, exc_info=True)
+
+    thread = threading.Thread(target=run, name=f"heartbeat {unit.key}", daemon=True)
+    thread.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        thread.join(timeout=interval + 5)
