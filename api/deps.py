@@ -4,6 +4,7 @@ aliases, as the routes take them)."""
 from __future__ import annotations
 
 import hashlib
+import threading
 from collections.abc import Iterator
 from typing import Annotated, Any, cast
 
@@ -14,6 +15,8 @@ from sqlalchemy.orm import Session
 from services.db import get_sessionmaker
 from services.dispatch import Dispatcher
 from services.settings import Settings
+
+from .limits import valid_key
 
 _bearer = HTTPBearer(auto_error=False, description="an API key, when the service has keys")
 
@@ -38,23 +41,45 @@ def get_owner(
     credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)],
 ) -> str | None:
     """The caller's identity: a hash of its key (``None`` when the service has no keys)."""
-    keys = settings.keys
-    if not keys:
+    if not settings.keys:
         return None
-    if credentials is None or credentials.credentials not in keys:
+    key = None if credentials is None else valid_key(settings, f"Bearer {credentials.credentials}")
+    if key is None:
         raise HTTPException(
             status.HTTP_401_UNAUTHORIZED,
             "a valid API key is required",
             headers={"WWW-Authenticate": "Bearer"},
         )
-    return hashlib.sha256(credentials.credentials.encode()).hexdigest()[:32]
+    return hashlib.sha256(key.encode()).hexdigest()[:32]
 
 
 def get_dispatcher(request: Request) -> Dispatcher:
     return cast(Dispatcher, request.app.state.dispatcher)
 
 
+def compute_slot(request: Request, settings: SettingsDep) -> Iterator[None]:
+    """A slot of the synchronous computations (``PIDPOLE_COMPUTE_SLOTS`` at once): a request
+    waits ``PIDPOLE_COMPUTE_WAIT`` seconds for one, then gets 503 with ``Retry-After``, so a
+    burst of heavy requests queues neither the process nor its health checks."""
+    slots = cast(threading.BoundedSemaphore, request.app.state.compute_slots)
+    if not slots.acquire(timeout=settings.compute_wait):
+        raise HTTPException(
+            status.HTTP_503_SERVICE_UNAVAILABLE,
+            "the service is busy with other computations; try again shortly",
+            headers={"Retry-After": "1"},
+        )
+    try:
+        yield
+    finally:
+        slots.release()
+
+
 SessionDep = Annotated[Session, Depends(get_session)]
+#: taken by a route whose computation is synchronous (evaluate, identify, convert, ...)
+ComputeSlot = Depends(compute_slot)
+BUSY_RESPONSES: dict[int | str, dict[str, Any]] = {
+    503: {"description": "every computation slot is busy (Retry-After)"}
+}
 OwnerDep = Annotated[str | None, Depends(get_owner)]
 DispatcherDep = Annotated[Dispatcher, Depends(get_dispatcher)]
 

@@ -3,14 +3,18 @@
 from __future__ import annotations
 
 import logging
-from collections.abc import AsyncIterator
+import threading
+from collections.abc import AsyncIterator, Sequence
 from contextlib import asynccontextmanager
+from typing import Any
 
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+from fastapi_offline import FastAPIOffline
 from sqlalchemy import exc as sa_exc
 from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.routing import Match
 
 from pidpole_core import __version__
 from services.dispatch import Dispatcher
@@ -19,6 +23,7 @@ from services.migrate import upgrade
 from services.recovery import Sweeper
 from services.settings import Settings, get_settings
 
+from .limits import HttpDetails, RequestLimits
 from .routes import convert, evaluate, health, identify, jobs, plants, rules, studies
 
 log = logging.getLogger(__name__)
@@ -34,6 +39,51 @@ def make_dispatcher(settings: Settings) -> Dispatcher:
     from workers.dispatch import CeleryDispatcher
 
     return CeleryDispatcher(settings)
+
+
+def allowed_methods(app: FastAPI, scope: dict[str, Any] | Any) -> list[str]:
+    """The methods some route answers at ``scope``'s path (HEAD wherever GET is)."""
+    found = set()
+    for method in ("GET", "POST", "PUT", "PATCH", "DELETE"):
+        probe = {**scope, "method": method}
+        if any(route.matches(probe)[0] == Match.FULL for route in app.router.routes):
+            found.add(method)
+    if "GET" in found:
+        found.add("HEAD")
+    return sorted(found)
+
+
+def collapse(errors: Sequence[Any], most: int = 20) -> list[dict[str, Any]]:
+    """Validation errors, one per field rather than one per list item (a list of a million bad
+    items is one error saying how many), at most ``most``, never echoing the input."""
+    out: dict[tuple[Any, ...], dict[str, Any]] = {}
+    counts: dict[tuple[Any, ...], int] = {}
+    for e in errors:
+        loc = tuple(e.get("loc", ()))
+        cut = next((i for i, part in enumerate(loc) if isinstance(part, int)), None)
+        field = loc if cut is None else loc[: cut + 1]
+        group = (*loc[:cut], "[]") if cut is not None else loc
+        counts[group] = counts.get(group, 0) + 1
+        if group not in out:
+            out[group] = {"loc": list(field), "msg": str(e.get("msg", ""))[:300],
+                          "type": e.get("type", "")}  # fmt: skip
+    detail = []
+    for group, error in list(out.items())[:most]:
+        if counts[group] > 1:
+            error["msg"] += f" ({counts[group]} items of this list)"
+        detail.append(error)
+    return detail
+
+
+def parse_problem(cause: BaseException | None) -> str:
+    """Why a body could not be read as JSON, in the user's terms."""
+    if isinstance(cause, RecursionError):
+        return "the body is nested too deeply to be read as JSON"
+    if isinstance(cause, UnicodeDecodeError):
+        return "the body is not valid UTF-8"
+    if isinstance(cause, ValueError) and "digits" in str(cause):
+        return "a number in the body has too many digits (at most 4300)"
+    return "the body could not be read as JSON"
 
 
 def database_problem(exc: BaseException) -> str:
@@ -61,7 +111,9 @@ def create_app(settings: Settings | None = None, *, migrate: bool | None = None)
         sweeper.stop()
         dispatcher.shutdown()
 
-    app = FastAPI(
+    # the docs pages' scripts and styles are served from the package (fastapi-offline), not
+    # a CDN: /docs and /redoc work with no internet
+    app = FastAPIOffline(
         title="pidpole",
         version=__version__,
         summary="Robust PID tuning for SOPTD processes by dominant pole placement",
@@ -70,41 +122,26 @@ def create_app(settings: Settings | None = None, *, migrate: bool | None = None)
         generate_unique_id_function=lambda route: route.name,
     )
     app.state.settings = settings
+    app.state.compute_slots = threading.BoundedSemaphore(settings.compute_slots)
+    app.add_middleware(RequestLimits, settings=settings)
+    app.add_middleware(HttpDetails)  # outermost: its headers are on every answer
 
     @app.exception_handler(RequestValidationError)
     async def _validation(_request: Request, exc: RequestValidationError) -> JSONResponse:
-        # the standard 422 body, without echoing large inputs back
-        errors = [
-            {"loc": list(e.get("loc", ())), "msg": e.get("msg", ""), "type": e.get("type", "")}
-            for e in exc.errors()
-        ]
-        return JSONResponse(status_code=422, content={"detail": errors})
+        return JSONResponse(status_code=422, content={"detail": collapse(exc.errors())})
 
     @app.exception_handler(StarletteHTTPException)
     async def _http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
         headers = dict(exc.headers or {})
         if exc.status_code == 400 and "parsing the body" in str(exc.detail):
-            # an undecodable body is malformed input like any other: 422 naming the body
-            return JSONResponse(
-                status_code=422,
-                content={
-                    "detail": [
-                        {
-                            "loc": ["body"],
-                            "msg": "the body is not valid UTF-8 JSON",
-                            "type": "json_invalid",
-                        }
-                    ]
-                },
-            )
+            # an unparsable body is malformed input like any other: 422 naming the body
+            detail = [
+                {"loc": ["body"], "msg": parse_problem(exc.__cause__), "type": "json_invalid"}
+            ]
+            return JSONResponse(status_code=422, content={"detail": detail})
         if exc.status_code == 405:
-            # Starlette names only the first matching route's methods; list them all
-            methods = set()
-            for route in app.routes:
-                regex = getattr(route, "path_regex", None)
-                if regex is not None and regex.match(request.url.path):
-                    methods |= set(getattr(route, "methods", None) or ())
-            headers["Allow"] = ", ".join(sorted(methods))
+            # Starlette names only the first matching route's methods; list every route's
+            headers["Allow"] = ", ".join(allowed_methods(app, request.scope))
         return JSONResponse(
             status_code=exc.status_code, content={"detail": exc.detail}, headers=headers
         )

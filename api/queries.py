@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import re
 from typing import TypeVar, overload
 
 from fastapi import HTTPException, status
@@ -10,14 +11,23 @@ from sqlalchemy.orm import Session
 
 from services.models import Job, Result, Study, StudyResult
 from services.queries import public_status
+from services.schemas import short
 
 _Row = TypeVar("_Row", Job, Study)
+
+#: the largest ``offset`` of a listing (the databases' integers end at 2**63 - 1)
+MAX_OFFSET = 1_000_000_000
+#: the ids the service makes (uuid4 hex): anything else cannot exist
+_ID = re.compile(r"[0-9a-f]{32}")
 
 
 def get_owned(
     session: Session, model: type[_Row], row_id: str, owner: str | None, noun: str
 ) -> _Row:
-    """The row, or 404: other keys' rows do not exist for the caller."""
+    """The row, or 404: other keys' rows, and ids the service never makes (a NUL, another
+    length), do not exist for the caller."""
+    if not _ID.fullmatch(row_id):
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"no {noun} {short(row_id)}")
     row = session.get(model, row_id)
     if row is None or row.owner != owner:
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"no {noun} {row_id}")

@@ -310,6 +310,10 @@ def _refine_peak(
     return best_v, best_w
 
 
+#: phase crossovers refined by root search per scan (see _phase_crossover_gains)
+_REFINED_CROSSOVERS = 16
+
+
 def _phase_crossover_gains(
     plant: SOPTD, gains: Gains, w_lo: float, w_hi: float, Tf: float = 0.0
 ) -> list[float]:
@@ -318,8 +322,16 @@ def _phase_crossover_gains(
     grid = grid[grid >= w_lo]
     phi = _phase(plant, gains, grid, Tf)
     level = _levels_below(phi)
+    brackets = np.flatnonzero(np.diff(level) != 0)
+    if len(brackets) > _REFINED_CROSSOVERS:
+        # only the largest |L| is ever used: refine the brackets whose grid |L| is largest (the
+        # grid resolves the delay's rotation, so the largest crossover is among them); large
+        # gains make the crossovers many thousands, each a root search
+        mag = np.abs(_loop(plant, gains, grid, Tf))
+        estimate = np.maximum(mag[brackets], mag[brackets + 1])
+        brackets = np.sort(brackets[np.argsort(estimate)[::-1][:_REFINED_CROSSOVERS]])
     out = []
-    for i in np.flatnonzero(np.diff(level) != 0):
+    for i in brackets:
         target = -math.pi + _TWO_PI * max(level[i], level[i + 1])
         try:
             w = brentq(

@@ -526,7 +526,9 @@ def parse_csv(
     out = []
     for name in (time, input, output):
         if name not in header:
-            raise ValueError(f"no column {name!r}; the header has {', '.join(header)}")
+            listed = ", ".join(_short(h) for h in header[:20])
+            more = ", ..." if len(header) > 20 else ""
+            raise ValueError(f"no column {_short(name)}; the header has {listed}{more}")
         j = header.index(name)
         values = []
         for i, row in enumerate(rows[1:], start=2):
@@ -534,7 +536,9 @@ def parse_csv(
                 values.append(float(row[j]))
             except (IndexError, ValueError):
                 cell = row[j] if j < len(row) else ""
-                raise ValueError(f"column {name!r}, row {i}: {cell!r} is not a number") from None
+                raise ValueError(
+                    f"column {_short(name)}, row {i}: {_short(cell)} is not a number"
+                ) from None
         out.append(np.array(values))
     return out[0], out[1], out[2]
 
@@ -545,3 +549,9 @@ def read_csv(
     """``(t, u, y)`` from a CSV file with a header row (see :func:`parse_csv`)."""
     with open(path, encoding="utf-8-sig") as fh:
         return parse_csv(fh.read(), time=time, input=input, output=output)
+
+
+def _short(value: object, limit: int = 40) -> str:
+    """``repr(value)`` cut to ``limit`` characters: messages never echo a large input."""
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."

@@ -61,7 +61,7 @@ def _cmd_serve(args: argparse.Namespace) -> int:
     mode = "embedded (in-process jobs)" if settings.embedded else "Celery workers"
     print(
         f"pidpole: serving on http://{args.host}:{args.port} with {mode}, "
-        f"database {settings.database_url}",
+        f"database {safe_url(settings.database_url)}",
         file=sys.stderr,
     )
     uvicorn.run(create_app(settings), host=args.host, port=args.port, log_level="info")
@@ -101,9 +101,29 @@ def _cmd_migrate(_args: argparse.Namespace) -> int:
     from .settings import get_settings
 
     url = get_settings().database_url
-    upgrade(url)
-    print(f"pidpole: database at {url} is up to date", file=sys.stderr)
+    shown = safe_url(url)
+    try:
+        upgrade(url)
+    except Exception as exc:  # one line naming the database and the reason, no traceback
+        reason = str(getattr(exc, "orig", None) or exc).strip().splitlines()
+        print(
+            f"pidpole: cannot migrate the database at {shown}: "
+            f"{reason[0] if reason else type(exc).__name__}",
+            file=sys.stderr,
+        )
+        return 1
+    print(f"pidpole: database at {shown} is up to date", file=sys.stderr)
     return 0
+
+
+def safe_url(url: str) -> str:
+    """The database URL without its password."""
+    from sqlalchemy.engine import make_url
+
+    try:
+        return make_url(url).render_as_string(hide_password=True)
+    except Exception:  # not a URL SQLAlchemy can read: show it as given
+        return url
 
 
 def main(argv: Sequence[str] | None = None) -> int:

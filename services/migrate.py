@@ -20,3 +20,21 @@ def alembic_config(url: str) -> Config:
 def upgrade(url: str, revision: str = "head") -> None:
     """Bring the database at ``url`` to ``revision`` (creates the tables on an empty one)."""
     command.upgrade(alembic_config(url), revision)
+
+
+def schema_state(url: str) -> str:
+    """``"ok"`` when the database at ``url`` is at the newest revision, else what to do, in one
+    line (raises the driver's error when the database cannot be reached)."""
+    from alembic.runtime.migration import MigrationContext
+    from alembic.script import ScriptDirectory
+
+    from .db import get_engine
+
+    heads = set(ScriptDirectory.from_config(alembic_config(url)).get_heads())
+    with get_engine(url).connect() as conn:
+        current = set(MigrationContext.configure(conn).get_current_heads())
+    if not current:
+        return "no pidpole schema: run `pidpole migrate`"
+    if current != heads:
+        return "the schema is out of date: run `pidpole migrate`"
+    return "ok"

@@ -207,3 +207,13 @@ class Task(Base):
     task_id: Mapped[str] = mapped_column(String(64))
     dispatched_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
     heartbeat_at: Mapped[datetime | None] = mapped_column(UTCDateTime(), nullable=True)
+
+
+class Admission(Base):
+    """One row per API key (``""`` without keys): submissions of a key lock it while they
+    count the key's active work and insert theirs, so limits hold under concurrency."""
+
+    __tablename__ = "admissions"
+
+    owner: Mapped[str] = mapped_column(String(64), primary_key=True)
+    touched_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)

@@ -40,13 +40,13 @@ from datetime import datetime, timedelta
 from sqlalchemy import delete, func, select, update
 from sqlalchemy.orm import Session
 
-from .db import session_scope
+from .db import insert_for, session_scope
 from .dispatch import Census, Dispatcher
 from .jobs import fail_job
 from .models import ACTIVE, FINISHED, Job, Result, Shard, Study, StudyResult, Task, changed, utcnow
 from .settings import Settings
 from .studies import fail_study
-from .units import Unit, _insert_for, task_rows
+from .units import Unit, task_rows
 
 log = logging.getLogger(__name__)
 
@@ -231,7 +231,7 @@ def claim_lease(url: str, holder: str, ttl: float, now: datetime | None = None) 
     """Take (or keep) the sweep lease for ``ttl`` seconds; False while another holds it."""
     now = now or utcnow()
     with session_scope(url) as s:
-        insert = _insert_for(s)
+        insert = insert_for(s)
         s.execute(
             insert(Task)
             .values(key=LEASE_KEY, task_id=holder, dispatched_at=now, heartbeat_at=None)

@@ -5,11 +5,24 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    field_validator,
+    model_validator,
+)
 
 from pidpole_core import SOPTD, test_bench
 from pidpole_core.gains import kp_expressions
 from pidpole_core.sampling import DesignSpace
+
+
+def short(value: object, limit: int = 40) -> str:
+    """``repr(value)`` cut to ``limit`` characters: error messages never echo a large input."""
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 class StrictModel(BaseModel):
@@ -32,17 +45,24 @@ class PlantIn(StrictModel):
         json_schema_extra={"examples": [{"name": "G5"}, {"K": 1, "L": 1, "T": 1, "zeta": 1}]},
     )
 
-    name: str | None = Field(None, description="test-bench plant G1..G9")
-    K: float | None = Field(None, description="gain factor (G(0) = K T^2), non-zero")
-    L: float | None = Field(None, gt=0, description="dead time > 0")
-    T: float | None = Field(None, gt=0, description="lag > 0")
-    zeta: float | None = Field(None, gt=0, description="open-loop damping > 0")
+    name: str | None = Field(None, max_length=64, description="test-bench plant G1..G9")
+    K: float | None = Field(
+        None,
+        ge=-1e12,
+        le=1e12,
+        description="gain factor (G(0) = K T^2), non-zero; |K T^2| within [1e-9, 1e9]",
+    )
+    L: float | None = Field(None, ge=1e-6, le=1e6, description="dead time, within [1e-6, 1e6]")
+    T: float | None = Field(None, ge=1e-6, le=1e6, description="lag, within [1e-6, 1e6]")
+    zeta: float | None = Field(
+        None, ge=1e-3, le=1e3, description="open-loop damping, within [1e-3, 1e3]"
+    )
 
     @field_validator("name")
     @classmethod
     def _known(cls, v: str | None) -> str | None:
         if v is not None and v not in _BENCH:
-            raise ValueError(f"unknown plant {v!r}; choose one of {', '.join(_BENCH)}")
+            raise ValueError(f"unknown plant {short(v)}; choose one of {', '.join(_BENCH)}")
         return v
 
     @field_validator("K")
@@ -60,6 +80,9 @@ class PlantIn(StrictModel):
                 raise ValueError("give either name or K, L, T, zeta, not both")
         elif any(p is None for p in params):
             raise ValueError("a plant needs a name or all of K, L, T, zeta")
+        elif not 1e-9 <= abs(self.K or 0.0) * (self.T or 0.0) ** 2 <= 1e9:
+            # beyond it the loop's coefficients leave the range the numerics are tested on
+            raise ValueError("the steady-state gain |K T^2| must be within [1e-9, 1e9]")
         return self
 
     def to_plant(self) -> SOPTD:
@@ -74,17 +97,33 @@ class PlantIn(StrictModel):
 Range = Annotated[list[float], Field(min_length=2, max_length=2)]
 #: s1..s13 exist at pade_order 12; which exist at a given order is checked with it
 KpName = Annotated[str, Field(pattern=r"^(s([1-9]|1[0-3])|lsq)$")]
+
+
 # method options shared by jobs and studies
+def _distinct(values: list[str]) -> list[str]:
+    """A list naming each item once (a repeated one is an error, not silently stored)."""
+    seen: set[str] = set()
+    for v in values:
+        if v in seen:
+            raise ValueError(f"{short(v)} is listed twice")
+        seen.add(v)
+    return values
+
+
 PoleTypes = Annotated[
-    list[PoleType], Field(default_factory=lambda: ["complex", "real", "mixed"], min_length=1)
+    list[PoleType],
+    Field(default_factory=lambda: ["complex", "real", "mixed"], min_length=1, max_length=3),
+    AfterValidator(_distinct),
 ]
 KpFrom = Annotated[
     list[KpName],
     Field(
         default_factory=lambda: ["s1", "s2", "s3", "s4"],
         min_length=1,
+        max_length=14,  # s1..s13 and lsq
         description="Kp expressions: s1..s(r+1) at Padé order r, or lsq",
     ),
+    AfterValidator(_distinct),
 ]
 Formulas = Literal["derived", "printed"]
 PadeOrder = Annotated[int, Field(ge=1, le=12, description="design Padé order")]
@@ -193,6 +232,9 @@ class _Page(BaseModel):
 
 class JobOut(_Lifecycle):
     progress: Progress
+    study_id: str | None = Field(
+        None, description="the study this job designs one plant of (null: submitted on its own)"
+    )
 
 
 class JobPage(_Page):
@@ -223,10 +265,14 @@ class PointsPage(_Page):
     items: list[list[float]]
 
 
+#: PID gains the service evaluates: beyond 1e12 the loop's polynomials overflow
+Gain = Annotated[float, Field(ge=-1e12, le=1e12)]
+
+
 class GainsIn(StrictModel):
-    Kp: float
-    Ki: float
-    Kd: float
+    Kp: Gain
+    Ki: Gain
+    Kd: Gain
 
 
 class EvaluateIn(StrictModel):
@@ -411,9 +457,9 @@ class RuleDesignIn(StrictModel):
     """One design to fit rules on: a plant (bench name or parameters) and its gains."""
 
     plant: PlantIn
-    Kp: float
-    Ki: float
-    Kd: float
+    Kp: Gain
+    Ki: Gain
+    Kd: Gain
 
 
 class RulesFitIn(StrictModel):

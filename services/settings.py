@@ -26,7 +26,26 @@ class Settings(BaseSettings):
     max_identify_rows: int = Field(
         200_000, ge=10, description="largest number of samples POST /v1/identify takes"
     )
-    max_active_jobs_per_key: int = Field(8, ge=1, description="queued+running jobs per key")
+    max_active_jobs_per_key: int = Field(
+        8, ge=1, description="queued+running jobs per key, and separately studies per key"
+    )
+    max_active_samples_per_key: int = Field(
+        1_000_000_000,
+        ge=1,
+        description="samples of every queued+running job of a key, studies' jobs included",
+    )
+    max_body_bytes: int = Field(
+        1_000_000, ge=1024, description="largest request body, bytes (413 above)"
+    )
+    max_identify_bytes: int = Field(
+        16_000_000, ge=1024, description="largest body of POST /v1/identify, bytes"
+    )
+    compute_slots: int = Field(
+        2, ge=1, description="synchronous computations (evaluate, identify, ...) at once"
+    )
+    compute_wait: float = Field(
+        2.0, ge=0, description="seconds a synchronous computation waits for a slot (then 503)"
+    )
     embedded_workers: int = Field(2, ge=1, description="threads of the in-process executor")
     queue_prefix: str = Field("", description="prefix of the Celery queue names")
     visibility_timeout: int = Field(

@@ -11,7 +11,13 @@ import numpy as np
 from sqlalchemy import select
 from sqlalchemy.orm import Session, defer
 
-from pidpole_core.pipeline import DesignConfig, ShardResult, merge_shards, stable_points
+from pidpole_core.pipeline import (
+    DesignConfig,
+    ShardResult,
+    merge_shards,
+    page_blocks,
+    stable_points,
+)
 from pidpole_core.sampling import BLOCK_SIZE
 
 from .models import Job, Shard
@@ -96,7 +102,27 @@ def load_design(s: Session, job: Job) -> tuple[DesignConfig, ShardResult]:
     return cfg, merge_shards(cfg, parts)
 
 
-def job_points(s: Session, job: Job, pole_type: str, kp_from: str) -> np.ndarray:
-    """The stable points of one design of a finished job, regenerated from its masks."""
-    cfg, merged = load_design(s, job)
-    return stable_points(cfg, merged.masks[pole_type, kp_from], pole_type, kp_from)
+def job_points_page(
+    s: Session, job: Job, pole_type: str, kp_from: str, offset: int, limit: int
+) -> tuple[int, np.ndarray]:
+    """``(total, rows)``: the stable points ``[offset, offset + limit)`` of one design of a
+    finished job. Only the blocks holding the page are regenerated, and only their shards'
+    masks read: a page costs about its own size, not the whole job's."""
+    cfg = DesignConfig.from_dict(job.config)
+    shards = job_shards(s, job.id)
+    key = (pole_type, kp_from)
+    counts = [shard_result(sh, cfg.samples, masks=False).block_counts[key] for sh in shards]
+    per_block = np.concatenate(counts) if counts else np.zeros(0, np.int64)
+    total = int(per_block.sum())
+    first, last, skip = page_blocks(per_block, offset, limit)
+    if first == last:
+        return total, np.empty((0, 6))
+    masks: list[Any] = []
+    for sh in shards:
+        if sh.last_block <= first or sh.first_block >= last:
+            continue
+        part = shard_result(sh, cfg.samples, designs={pole_type: kp_from})
+        lo, hi = max(first, sh.first_block), min(last, sh.last_block)
+        masks += part.masks[key][lo - sh.first_block : hi - sh.first_block]
+    rows = stable_points(cfg, masks, pole_type, kp_from, first_block=first)
+    return total, rows[skip : skip + limit]

@@ -7,13 +7,14 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 
-from sqlalchemy import func, select
+from sqlalchemy import func, select, update
 from sqlalchemy.orm import Session
 
+from .db import insert_for
 from .dispatch import Dispatcher
 from .errors import InvalidRequest, QueueUnavailable, TooManyActive
 from .jobs import create_job, fail_job
-from .models import ACTIVE, Job, Study
+from .models import ACTIVE, Admission, Job, Study, utcnow
 from .queries import owned_by
 from .schemas import JobIn, StudyIn
 from .settings import Settings
@@ -27,21 +28,51 @@ def _check_samples(samples: int, settings: Settings) -> None:
         )
 
 
-def _check_active(
+def _admit(
     session: Session,
     model: type[Job] | type[Study],
     owner: str | None,
     settings: Settings,
-    noun: str,
+    samples: int,
     retry_after: int,
 ) -> None:
+    """Check the key's limits for ``samples`` more samples of a new job or study (``model``),
+    holding the key's admission lock until the caller commits: concurrent submissions of one
+    key are admitted one at a time, so the limits hold exactly (a row lock on PostgreSQL, the
+    database's write lock on SQLite)."""
+    key, now = owner or "", utcnow()
+    insert = insert_for(session)
+    session.execute(
+        insert(Admission)
+        .values(owner=key, touched_at=now)
+        .on_conflict_do_nothing(index_elements=[Admission.owner])
+    )
+    session.execute(update(Admission).where(Admission.owner == key).values(touched_at=now))
+    noun = "studies" if model is Study else "jobs"
     where = [owned_by(model, owner), model.status.in_(ACTIVE)]
     if model is Job:
-        where.append(Job.study_id.is_(None))  # a study's jobs count against the study limit
+        where.append(Job.study_id.is_(None))  # a study's jobs count as the study
     active = session.execute(select(func.count()).select_from(model).where(*where)).scalar_one()
     if active >= settings.max_active_jobs_per_key:
         raise TooManyActive(
             f"{active} {noun} are active for this key; wait for one to finish", retry_after
+        )
+    budget = settings.max_active_samples_per_key
+    if samples > budget:
+        raise InvalidRequest(
+            ("body", "samples"),
+            f"{samples} samples in all is more than a key may have active on this service "
+            f"({budget})",
+        )
+    requests = session.execute(
+        select(Job.request).where(owned_by(Job, owner), Job.status.in_(ACTIVE))
+    ).scalars()
+    running = sum(int(r.get("samples", 0)) for r in requests)
+    if running + samples > budget:
+        raise TooManyActive(
+            f"this key's active jobs have {running} samples to go and {samples} more would "
+            f"exceed its budget of {budget}; wait for one to finish",
+            retry_after,
         )
 
 
@@ -73,7 +104,7 @@ def submit_job(
 ) -> Job:
     """Validate against the service's limits, store the job with its shards, queue them."""
     _check_samples(job_in.samples, settings)
-    _check_active(session, Job, owner, settings, "jobs", retry_after=10)
+    _admit(session, Job, owner, settings, job_in.samples, retry_after=10)
     job = create_job(session, job_in, owner, settings.shard_samples)
     session.commit()  # the job exists before any task can look for it
     url = settings.database_url
@@ -103,7 +134,7 @@ def submit_study(
             ("body", "plants"),
             f"at most {settings.max_study_plants} plants per study on this service",
         )
-    _check_active(session, Study, owner, settings, "studies", retry_after=30)
+    _admit(session, Study, owner, settings, study_in.samples * len(study_in.plants), retry_after=30)
     study, jobs = create_study(session, study_in, owner, settings.shard_samples)
     session.commit()  # the study and its jobs exist before any task looks for them
     url = settings.database_url

@@ -21,7 +21,7 @@ from typing import Literal
 from sqlalchemy import select, update
 from sqlalchemy.orm import Session
 
-from .db import session_scope
+from .db import insert_for, session_scope
 from .models import Task, utcnow
 
 log = logging.getLogger(__name__)
@@ -58,17 +58,6 @@ class Unit:
         return "study reduce" if self.kind == "study" else "reduce"
 
 
-def _insert_for(s: Session):
-    """The dialect's INSERT with ``ON CONFLICT`` (SQLite and PostgreSQL both have it)."""
-    if s.get_bind().dialect.name == "postgresql":
-        from sqlalchemy.dialects.postgresql import insert as pg_insert
-
-        return pg_insert
-    from sqlalchemy.dialects.sqlite import insert as sqlite_insert
-
-    return sqlite_insert
-
-
 def new_task_id() -> str:
     return str(uuid.uuid4())
 
@@ -90,7 +79,7 @@ def record_dispatch(url: str, ids: Mapping[Unit, str]) -> None:
         for u, tid in ids.items()
     ]
     with session_scope(url) as s:
-        insert = _insert_for(s)
+        insert = insert_for(s)
         for start in range(0, len(rows), 500):
             stmt = insert(Task).values(rows[start : start + 500])
             # a unit dispatched again keeps its heartbeat: a running copy stays visible

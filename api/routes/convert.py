@@ -10,14 +10,15 @@ from pidpole_core.forms import convert
 from pidpole_core.serialize import jsonable
 from services.schemas import ConvertIn
 
-from ..deps import AUTH_RESPONSES, OwnerDep
+from ..deps import AUTH_RESPONSES, BUSY_RESPONSES, ComputeSlot, OwnerDep
 from ..queries import unprocessable
 
-router = APIRouter(prefix="/v1", tags=["convert"], responses=AUTH_RESPONSES)
+router = APIRouter(prefix="/v1", tags=["convert"], responses=AUTH_RESPONSES | BUSY_RESPONSES)
 
 
 @router.post(
     "/convert",
+    dependencies=[ComputeSlot],
     response_model=dict[str, Any],
     responses={422: {"description": "invalid gains or options (e.g. Kp = 0, no causal form)"}},
 )

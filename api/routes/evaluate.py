@@ -11,14 +11,15 @@ from pidpole_core.forms import filter_time
 from pidpole_core.serialize import jsonable
 from services.schemas import EvaluateIn
 
-from ..deps import AUTH_RESPONSES, OwnerDep
+from ..deps import AUTH_RESPONSES, BUSY_RESPONSES, ComputeSlot, OwnerDep
 from ..queries import unprocessable
 
-router = APIRouter(prefix="/v1", tags=["evaluate"], responses=AUTH_RESPONSES)
+router = APIRouter(prefix="/v1", tags=["evaluate"], responses=AUTH_RESPONSES | BUSY_RESPONSES)
 
 
 @router.post(
     "/evaluate",
+    dependencies=[ComputeSlot],
     response_model=dict[str, Any],
     responses={422: {"description": "invalid plant or gains"}},
 )

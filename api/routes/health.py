@@ -4,9 +4,8 @@ from __future__ import annotations
 
 from fastapi import APIRouter
 from fastapi.responses import JSONResponse
-from sqlalchemy import text
 
-from services.db import get_engine
+from services.migrate import schema_state
 
 from ..deps import DispatcherDep, SettingsDep
 
@@ -14,21 +13,22 @@ router = APIRouter(tags=["health"])
 
 
 @router.get("/healthz")
-def healthz() -> dict[str, str]:
-    """The process is up."""
+async def healthz() -> dict[str, str]:
+    """The process is up (answered on the event loop: it never waits for a computation)."""
     return {"status": "ok"}
 
 
-@router.get("/readyz", responses={503: {"description": "database or broker unreachable"}})
+@router.get(
+    "/readyz",
+    responses={503: {"description": "database, schema or broker not ready (which is named)"}},
+)
 def readyz(settings: SettingsDep, dispatcher: DispatcherDep) -> JSONResponse:
-    """The database and the broker answer."""
+    """The database answers and has the newest schema, and the broker answers."""
     checks = {}
     try:
-        with get_engine(settings.database_url).connect() as conn:
-            conn.execute(text("SELECT 1"))
-        checks["database"] = "ok"
-    except Exception as exc:
-        checks["database"] = f"unreachable: {type(exc).__name__}"
+        checks["database"] = schema_state(settings.database_url)
+    except Exception:  # unreachable, or refusing us: no internals to the caller
+        checks["database"] = "unreachable"
     ok, message = dispatcher.ready()
     checks["broker"] = "ok" if ok else message
     ready = all(v == "ok" for v in checks.values())
@@ -39,4 +39,5 @@ def readyz(settings: SettingsDep, dispatcher: DispatcherDep) -> JSONResponse:
             "checks": checks,
             "mode": dispatcher.kind,
         },
+        headers={} if ready else {"Retry-After": "5"},
     )

@@ -14,10 +14,10 @@ from pidpole_core.identify import identify, parse_csv
 from pidpole_core.serialize import jsonable
 from services.schemas import IdentificationOut, IdentifyIn
 
-from ..deps import AUTH_RESPONSES, OwnerDep, SettingsDep
+from ..deps import AUTH_RESPONSES, BUSY_RESPONSES, ComputeSlot, OwnerDep, SettingsDep
 from ..queries import unprocessable
 
-router = APIRouter(prefix="/v1", tags=["identify"], responses=AUTH_RESPONSES)
+router = APIRouter(prefix="/v1", tags=["identify"], responses=AUTH_RESPONSES | BUSY_RESPONSES)
 
 _CSV_SCHEMA = {"type": "string", "description": "CSV with a header row naming the columns"}
 
@@ -30,6 +30,7 @@ def _field_of(message: str) -> str:
 
 @router.post(
     "/identify",
+    dependencies=[ComputeSlot],
     response_model=IdentificationOut,
     responses={
         413: {"description": "more rows than the service takes (PIDPOLE_MAX_IDENTIFY_ROWS)"},

@@ -25,11 +25,19 @@ from services.schemas import (
     ResultOut,
     Status,
 )
-from services.storage import job_points
+from services.storage import job_points_page
 from services.submission import submit_job as submit
 
-from ..deps import AUTH_RESPONSES, DispatcherDep, OwnerDep, SessionDep, SettingsDep
-from ..queries import get_owned, require_succeeded, unprocessable
+from ..deps import (
+    AUTH_RESPONSES,
+    BUSY_RESPONSES,
+    ComputeSlot,
+    DispatcherDep,
+    OwnerDep,
+    SessionDep,
+    SettingsDep,
+)
+from ..queries import MAX_OFFSET, get_owned, require_succeeded, unprocessable
 
 router = APIRouter(prefix="/v1/jobs", tags=["jobs"], responses=AUTH_RESPONSES)
 
@@ -44,6 +52,7 @@ def _out(job: Job) -> JobOut:
         finished_at=job.finished_at,
         error=job.error,
         request=job.request,
+        study_id=job.study_id,
     )
 
 
@@ -80,13 +89,19 @@ def list_jobs(
     session: SessionDep,
     owner: OwnerDep,
     status_: Annotated[Status | None, Query(alias="status")] = None,
+    standalone: Annotated[
+        bool | None,
+        Query(description="true: only jobs submitted on their own; false: only studies' jobs"),
+    ] = None,
     limit: Annotated[int, Query(ge=1, le=500)] = 50,
-    offset: Annotated[int, Query(ge=0)] = 0,
+    offset: Annotated[int, Query(ge=0, le=MAX_OFFSET)] = 0,
 ) -> JobPage:
-    """The caller's jobs, newest first."""
+    """The caller's jobs, newest first; a study's design jobs carry its ``study_id``."""
     where = [owned_by(Job, owner)]
     if status_ is not None:
         where.append(status_filter(Job, status_))
+    if standalone is not None:
+        where.append(Job.study_id.is_(None) if standalone else Job.study_id.is_not(None))
     total, jobs = page(session, Job, where, limit, offset)
     return JobPage(items=[_out(j) for j in jobs], total=total, limit=limit, offset=offset)
 
@@ -111,11 +126,13 @@ def get_result(job_id: str, session: SessionDep, owner: OwnerDep) -> dict[str, A
 
 @router.get(
     "/{job_id}/points",
+    dependencies=[ComputeSlot],
     response_model=PointsPage,
     responses={
         200: {"content": {"text/csv": {}}},
         404: {"description": "no such job or pole type"},
         409: {"description": "the job has not succeeded (yet)"},
+        **BUSY_RESPONSES,
     },
 )
 def get_points(
@@ -126,7 +143,7 @@ def get_points(
     kp_from: str | None = None,
     format: Literal["json", "csv"] = "json",
     limit: Annotated[int, Query(ge=1, le=100_000)] = 1000,
-    offset: Annotated[int, Query(ge=0)] = 0,
+    offset: Annotated[int, Query(ge=0, le=MAX_OFFSET)] = 0,
 ):
     """Stable points ``(m, zeta_cl, omega_cl, Kp, Ki, Kd)`` of one design, in sample order.
 
@@ -140,22 +157,26 @@ def get_points(
         raise unprocessable(
             ("query", "kp_from"), f"choose one of {', '.join(doc['counts'][pole_type])}"
         )
-    pts = job_points(session, job, pole_type, kp_from) if kp_from else np.empty((0, 6))
-    page = [[float(x) for x in row] for row in pts[offset : offset + limit]]
+    total, pts = (
+        job_points_page(session, job, pole_type, kp_from, offset, limit)
+        if kp_from
+        else (0, np.empty((0, 6)))
+    )
+    page = [[float(x) for x in row] for row in pts]
     if format == "csv":
         buf = io.StringIO()
         writer = csv.writer(buf)
         writer.writerow(POINT_COLUMNS)
         writer.writerows([[repr(x) for x in row] for row in page])
         return PlainTextResponse(
-            buf.getvalue(), media_type="text/csv", headers={"X-Total-Count": str(len(pts))}
+            buf.getvalue(), media_type="text/csv", headers={"X-Total-Count": str(total)}
         )
     return PointsPage(
         pole_type=pole_type,
         kp_from=kp_from,
         columns=list(POINT_COLUMNS),
         items=page,
-        total=len(pts),
+        total=total,
         limit=limit,
         offset=offset,
     )

@@ -10,14 +10,15 @@ from pidpole_core.rules import rules_document
 from pidpole_core.serialize import jsonable
 from services.schemas import RulesFitIn
 
-from ..deps import AUTH_RESPONSES, OwnerDep
+from ..deps import AUTH_RESPONSES, BUSY_RESPONSES, ComputeSlot, OwnerDep
 from ..queries import unprocessable
 
-router = APIRouter(prefix="/v1/rules", tags=["rules"], responses=AUTH_RESPONSES)
+router = APIRouter(prefix="/v1/rules", tags=["rules"], responses=AUTH_RESPONSES | BUSY_RESPONSES)
 
 
 @router.post(
     "/fit",
+    dependencies=[ComputeSlot],
     response_model=dict[str, Any],
     responses={422: {"description": "invalid designs, or too few for the term sets"}},
 )

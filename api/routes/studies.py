@@ -15,7 +15,7 @@ from services.studies import cancel_study
 from services.submission import submit_study as submit
 
 from ..deps import AUTH_RESPONSES, DispatcherDep, OwnerDep, SessionDep, SettingsDep
-from ..queries import get_owned, require_succeeded
+from ..queries import MAX_OFFSET, get_owned, require_succeeded
 
 router = APIRouter(prefix="/v1/studies", tags=["studies"], responses=AUTH_RESPONSES)
 
@@ -70,7 +70,7 @@ def list_studies(
     owner: OwnerDep,
     status_: Annotated[Status | None, Query(alias="status")] = None,
     limit: Annotated[int, Query(ge=1, le=500)] = 50,
-    offset: Annotated[int, Query(ge=0)] = 0,
+    offset: Annotated[int, Query(ge=0, le=MAX_OFFSET)] = 0,
 ) -> StudyPage:
     """The caller's studies, newest first."""
     where = [owned_by(Study, owner)]

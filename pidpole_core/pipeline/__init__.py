@@ -16,7 +16,7 @@ parallel and no split changes a bit of the result. One module per concern:
 
 from .config import DEFAULT_KP_FROM, POINT_COLUMNS, STABILITY_MODES, DesignConfig
 from .kernel import sample_shard
-from .points import stable_points, stable_points_many
+from .points import page_blocks, stable_points, stable_points_many
 from .reduction import (
     ReductionPlan,
     ShardSummary,
@@ -44,6 +44,7 @@ __all__ = [
     "finish_reduction",
     "in_block_order",
     "merge_shards",
+    "page_blocks",
     "reduce_shards",
     "reduction_plan",
     "run_design",

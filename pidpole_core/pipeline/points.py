@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Iterator, Mapping, Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .._types import ByteArray, DesignKey, FloatArray
 from ..loop import loop_polynomial
@@ -12,7 +13,7 @@ from ..sampling import block_range, block_samples, n_blocks
 from .config import DesignConfig
 from .kernel import _design_gains, _monic
 
-__all__ = ["stable_points", "stable_points_many"]
+__all__ = ["page_blocks", "stable_points", "stable_points_many"]
 
 
 def _block_points(
@@ -54,7 +55,36 @@ def stable_points_many(
 
 
 def stable_points(
-    config: DesignConfig, masks: Sequence[ByteArray], pole_type: str, kp_from: str
+    config: DesignConfig,
+    masks: Sequence[ByteArray],
+    pole_type: str,
+    kp_from: str,
+    first_block: int = 0,
 ) -> FloatArray:
-    """Regenerate the stable points of one design: array ``(n, 6)``, columns POINT_COLUMNS."""
-    return stable_points_many(config, {(pole_type, kp_from): masks})[pole_type, kp_from]
+    """Regenerate the stable points of one design: array ``(n, 6)``, columns POINT_COLUMNS.
+
+    ``masks`` are the packed masks of the blocks ``[first_block, first_block + len(masks))``
+    (every block by default): a page of the points needs only the blocks it covers."""
+    key = (pole_type, kp_from)
+    rows = [
+        r for _, _, r in _block_points(config, {key: masks}, first_block, first_block + len(masks))
+    ]
+    return np.vstack(rows) if rows else np.empty((0, 6))
+
+
+def page_blocks(block_counts: ArrayLike, offset: int, limit: int) -> tuple[int, int, int]:
+    """The blocks ``[first, last)`` holding the stable points ``[offset, offset + limit)`` of a
+    design whose blocks hold ``block_counts`` points, and the offset of the page's first point
+    among the points of those blocks.
+
+    >>> page_blocks([3, 0, 5, 2], 4, 3)
+    (2, 3, 1)
+    """
+    ends = np.cumsum(np.asarray(block_counts, dtype=np.int64))
+    total = int(ends[-1]) if len(ends) else 0
+    if limit <= 0 or offset >= total:
+        return 0, 0, 0
+    first = int(np.searchsorted(ends, offset, side="right"))
+    last = int(np.searchsorted(ends, min(offset + limit, total) - 1, side="right")) + 1
+    before = int(ends[first - 1]) if first else 0
+    return first, last, offset - before
