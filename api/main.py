@@ -60,12 +60,11 @@ def collapse(errors: Sequence[Any], most: int = 20) -> list[dict[str, Any]]:
     counts: dict[tuple[Any, ...], int] = {}
     for e in errors:
         loc = tuple(e.get("loc", ()))
-        cut = next((i for i, part in enumerate(loc) if isinstance(part, int)), None)
-        field = loc if cut is None else loc[: cut + 1]
-        group = (*loc[:cut], "[]") if cut is not None else loc
+        # the items of a list are one field: the first one's error speaks for all of them
+        group = tuple("[]" if isinstance(part, int) else part for part in loc)
         counts[group] = counts.get(group, 0) + 1
         if group not in out:
-            out[group] = {"loc": list(field), "msg": str(e.get("msg", ""))[:300],
+            out[group] = {"loc": list(loc), "msg": str(e.get("msg", ""))[:300],
                           "type": e.get("type", "")}  # fmt: skip
     detail = []
     for group, error in list(out.items())[:most]:

@@ -526,7 +526,7 @@ def parse_csv(
     out = []
     for name in (time, input, output):
         if name not in header:
-            listed = ", ".join(_short(h) for h in header[:20])
+            listed = ", ".join(h if len(h) <= 40 else h[:37] + "..." for h in header[:20])
             more = ", ..." if len(header) > 20 else ""
             raise ValueError(f"no column {_short(name)}; the header has {listed}{more}")
         j = header.index(name)

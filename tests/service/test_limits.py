@@ -20,7 +20,7 @@ from api.main import create_app
 from pidpole_core import design, test_bench
 from services.settings import Settings
 
-from .helpers import PIDPOLE, serve_live, service_env, wait_finished
+from .helpers import PIDPOLE, BlackHole, serve_live, service_env, wait_finished
 
 SMALL = {"plant": {"name": "G5"}, "samples": 200_000, "seed": 7, "preset": "published"}
 
@@ -360,3 +360,29 @@ def test_allow_head_security_headers_and_offline_docs(sqlite_url):
                 if ref in page.text:
                     assert c.get(f"/static-offline-docs/{ref}").status_code == 200
         assert c.get("/v1/plants").headers["x-content-type-options"] == "nosniff"
+
+
+def test_a_frozen_broker_or_database_is_503_within_seconds(sqlite_url):
+    hole = BlackHole()
+    try:
+        frozen = Settings(database_url=sqlite_url, broker_url=f"redis://127.0.0.1:{hole.port}/0")
+        with TestClient(create_app(frozen, migrate=True)) as c:
+            t0 = time.perf_counter()
+            r = c.post("/v1/jobs", json=SMALL)
+            assert r.status_code == 503 and "not queued" in r.json()["detail"]
+            assert time.perf_counter() - t0 < 30
+            t0 = time.perf_counter()
+            ready = c.get("/readyz")
+            assert ready.status_code == 503 and ready.json()["checks"]["broker"] == "unreachable"
+            assert time.perf_counter() - t0 < 15
+            t0 = time.perf_counter()
+            assert c.delete(f"/v1/jobs/{r.json()['job_id']}").status_code == 200
+            assert time.perf_counter() - t0 < 30
+        db = Settings(database_url=f"postgresql://nobody@127.0.0.1:{hole.port}/x", broker_url="")
+        with TestClient(create_app(db, migrate=False)) as c:
+            t0 = time.perf_counter()
+            r = c.get("/v1/jobs")
+            assert r.status_code == 503 and "unavailable" in r.json()["detail"]
+            assert time.perf_counter() - t0 < 15
+    finally:
+        hole.close()
