@@ -34,7 +34,10 @@ def make_dispatcher(settings: Settings) -> Dispatcher:
         from services.dispatch import EmbeddedDispatcher
 
         return EmbeddedDispatcher(
-            settings.database_url, settings.embedded_workers, settings.heartbeat_interval
+            settings.database_url,
+            settings.embedded_workers,
+            settings.heartbeat_interval,
+            settings.embedded_threads,
         )
     from workers.dispatch import CeleryDispatcher
 

@@ -2,15 +2,21 @@
 
 Run: ``.venv/bin/python benchmarks/bench_sampling.py`` (``--help`` for sizes).
 
-All three methods decide stability of the same closed-loop polynomials in the same run:
+All methods decide stability of the same closed-loop polynomials in the same run:
 
-* pidpole's pipeline (block-seeded sampling, coefficient matching, vectorised Routh), on one core;
+* pidpole's compiled kernel (numba: gains and an unrolled Routh test per sample), on one core,
+  and with ``--threads`` blocks side by side;
+* pidpole's numpy path (block-seeded sampling, coefficient matching, vectorised Routh), the
+  reference the compiled kernel equals bit for bit (checked here too); issue 14's target is
+  the compiled kernel at <= 0.4x of it;
 * batched eigenvalues of companion matrices (``numpy.linalg.eigvals``) on the same gains;
 * a per-sample ``numpy.roots`` loop.
 
 The baselines run on a subset and are scaled to the full size (they are linear in it). The
 machine is noisy: medians over repeats are quoted, and ratios are the figures to compare.
-A second part runs a 1e7-sample design in a child process and reports its peak resident memory.
+A second part runs a 1e7-sample design in a child process and reports its peak resident memory;
+a third times the compiled kernel's first use in fresh processes, without and with its disk
+cache (what the first run after an installation pays, and what every later process pays).
 """
 
 from __future__ import annotations
@@ -82,11 +88,37 @@ def _peak_memory(samples: int, plant: str) -> dict:
     return doc
 
 
+def _first_use(plant: str) -> dict:
+    """Seconds of the first compiled 1-block shard in a fresh process: with an empty kernel
+    cache (compilation), then again (loaded from the cache)."""
+    import tempfile
+
+    code = (
+        "import time\n"
+        "from pidpole_core import PRESETS, DesignConfig, test_bench\n"
+        "from pidpole_core.pipeline import sample_shard\n"
+        f"c = DesignConfig(test_bench()[{plant!r}], 65536, 1, PRESETS['published'])\n"
+        "t = time.perf_counter(); sample_shard(c, 0, 1, kernel='numba')\n"
+        "print(time.perf_counter() - t)\n"
+    )
+    env = dict(os.environ, PIDPOLE_KERNEL_CACHE=tempfile.mkdtemp(prefix="pidpole-kcache-"))
+    runs = [
+        float(
+            subprocess.run(
+                [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
+            ).stdout
+        )
+        for _ in range(2)
+    ]
+    return {"compile_s": runs[0], "cached_s": runs[1]}
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--samples", type=int, default=1_000_000)
     p.add_argument("--plant", default="G9")
     p.add_argument("--repeats", type=int, default=5)
+    p.add_argument("--threads", type=int, default=2, help="threads of the threaded run (2)")
     p.add_argument("--eig-subset", type=int, default=20_000, help="samples for the eig baseline")
     p.add_argument("--roots-subset", type=int, default=1_000, help="samples for numpy.roots")
     p.add_argument("--memory-samples", type=int, default=10_000_000)
@@ -96,7 +128,21 @@ def main(argv=None) -> int:
     config = DesignConfig(test_bench()[args.plant], args.samples, 1, PRESETS["published"])
     designs = len(config.designs)
     blocks = n_blocks(config.samples)
-    t_pipe = median_time(lambda: sample_shard(config, 0, blocks), args.repeats)
+    numpy_result = sample_shard(config, 0, blocks, kernel="numpy")
+    compiled_result = sample_shard(config, 0, blocks, kernel="numba")  # compiles or loads
+    identical = all(
+        np.array_equal(numpy_result.block_counts[k], compiled_result.block_counts[k])
+        and np.array_equal(numpy_result.block_sums[k], compiled_result.block_sums[k])
+        and all(map(np.array_equal, numpy_result.masks[k], compiled_result.masks[k]))
+        for k in config.designs
+    )
+    t_numpy = median_time(lambda: sample_shard(config, 0, blocks, kernel="numpy"), args.repeats)
+    t_pipe = median_time(lambda: sample_shard(config, 0, blocks, kernel="numba"), args.repeats)
+    t_threads = median_time(
+        lambda: sample_shard(config, 0, blocks, kernel="numba", threads=args.threads),
+        args.repeats,
+    )
+    first_use = _first_use(args.plant)
 
     eig_n = min(args.eig_subset, args.samples)
     polys = _subset_polynomials(config, eig_n)
@@ -115,6 +161,14 @@ def main(argv=None) -> int:
         "designs": designs,
         "plant": args.plant,
         "pipeline_s": t_pipe,
+        "numpy_path_s": t_numpy,
+        "compiled_over_numpy": t_pipe / t_numpy,
+        "compiled_identical_to_numpy": identical,
+        "threads": args.threads,
+        "threads_s": t_threads,
+        "threads_speedup": t_pipe / t_threads,
+        "first_use_compile_s": first_use["compile_s"],
+        "first_use_cached_s": first_use["cached_s"],
         "eig_batched_s_scaled": t_eig,
         "roots_loop_s_scaled": t_roots,
         "speedup_vs_eig": t_eig / t_pipe,
@@ -135,8 +189,20 @@ def main(argv=None) -> int:
         f"{args.plant}, one core (median of {args.repeats})"
     )
     print(
-        f"  pidpole (Routh)          {t_pipe:8.3f} s   "
+        f"  pidpole compiled kernel  {t_pipe:8.3f} s   "
         f"({report['ns_per_polynomial']:.1f} ns per polynomial)"
+    )
+    print(
+        f"  pidpole numpy path       {t_numpy:8.3f} s   compiled / numpy "
+        f"{report['compiled_over_numpy']:.2f}x (target <= 0.4x); identical results: {identical}"
+    )
+    print(
+        f"  compiled, {args.threads} threads     {t_threads:8.3f} s   "
+        f"{report['threads_speedup']:.2f}x the one-thread time"
+    )
+    print(
+        f"  compiled kernel's first use in a fresh process: {first_use['compile_s']:.1f} s "
+        f"compiling (once per installation), {first_use['cached_s']:.2f} s from its cache"
     )
     print(f"  batched eigvals (scaled) {t_eig:8.3f} s   ratio {report['speedup_vs_eig']:7.1f}x")
     print(f"  numpy.roots loop (scaled){t_roots:8.1f} s   ratio {report['speedup_vs_roots']:7.0f}x")

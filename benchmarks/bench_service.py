@@ -93,6 +93,10 @@ def _kernel_block(blocks: int) -> float:
     from pidpole_core.sampling import PRESETS
 
     cfg = DesignConfig(test_bench()["G9"], blocks * 65536, 1, PRESETS["published"])
+    if blocks == 1:  # the warm-up: load the compiled kernel as a worker process does
+        from pidpole_core.pipeline.compiled import warm_up
+
+        warm_up()
     t0 = time.perf_counter()
     sample_shard(cfg, 0, blocks)
     return time.perf_counter() - t0

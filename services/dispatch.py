@@ -36,6 +36,7 @@ class Dispatcher(Protocol):
     kind: str
     url: str
     heartbeat_interval: float
+    threads: int  # blocks of a shard sampled side by side (never changes a number)
 
     def submit(self, units: Sequence[Unit]) -> None:
         """Record and queue these units of work."""
@@ -78,9 +79,10 @@ class BaseDispatcher:
 
     kind = "base"
 
-    def __init__(self, url: str, heartbeat_interval: float = 10.0):
+    def __init__(self, url: str, heartbeat_interval: float = 10.0, threads: int = 1):
         self.url = url
         self.heartbeat_interval = heartbeat_interval
+        self.threads = threads
 
     def _expect(self, task_ids: Sequence[str]) -> None:
         """Called with the ids before they are recorded (the embedded census lists them)."""
@@ -120,8 +122,10 @@ class EmbeddedDispatcher(BaseDispatcher):
 
     kind = "embedded"
 
-    def __init__(self, url: str, workers: int = 2, heartbeat_interval: float = 10.0):
-        super().__init__(url, heartbeat_interval)
+    def __init__(
+        self, url: str, workers: int = 2, heartbeat_interval: float = 10.0, threads: int = 1
+    ):
+        super().__init__(url, heartbeat_interval, threads)
         self.pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="pidpole-job")
         self._lock = threading.Lock()
         self._futures: dict[str, tuple[Unit, Future[None]]] = {}

@@ -47,6 +47,12 @@ class Settings(BaseSettings):
         2.0, ge=0, description="seconds a synchronous computation waits for a slot (then 503)"
     )
     embedded_workers: int = Field(2, ge=1, description="threads of the in-process executor")
+    embedded_threads: int = Field(
+        1,
+        ge=1,
+        description="threads sampling the blocks of one shard in the in-process executor "
+        "(Celery workers use one per process); never changes a result",
+    )
     queue_prefix: str = Field("", description="prefix of the Celery queue names")
     visibility_timeout: int = Field(
         3600,

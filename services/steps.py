@@ -56,7 +56,7 @@ if TYPE_CHECKING:
 log = logging.getLogger(__name__)
 
 
-def sample_shard(url: str, job_id: str, index: int) -> bool:
+def sample_shard(url: str, job_id: str, index: int, threads: int = 1) -> bool:
     """Sample shard ``index`` of ``job_id`` unless it is done or the job has ended.
 
     Returns True when the caller should dispatch the reduction: this shard completed the job,
@@ -78,7 +78,7 @@ def sample_shard(url: str, job_id: str, index: int) -> bool:
             first, last = shard.first_block, shard.last_block
     if not already:
         t0 = time.perf_counter()
-        result = sample_blocks(cfg, first, last)
+        result = sample_blocks(cfg, first, last, threads=threads)
         masks, stats = pack(result.mask_arrays(cfg.samples)), pack(result.stats_arrays())
         with session_scope(url) as s:
             # conditional update: a concurrent duplicate of this task cannot store twice
@@ -261,7 +261,7 @@ def run_unit(unit: Unit, dispatcher: Dispatcher, transient: Transient = TRANSIEN
         job_id, index = unit.owner_id, unit.index
         if unit.kind == "shard":
             assert index is not None
-            step = functools.partial(sample_shard, url, job_id, index)
+            step = functools.partial(sample_shard, url, job_id, index, dispatcher.threads)
         elif unit.kind == "summary":
             assert index is not None
             step = functools.partial(summarise_shard, url, job_id, index)

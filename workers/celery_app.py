@@ -172,5 +172,11 @@ def _preload(**_kwargs) -> None:
     import sklearn.cluster
     import sklearn.metrics  # noqa: F401
 
+    # and the compiled kernel of the default orders: loaded from its disk cache (compiled
+    # there by the first process after an installation)
+    from pidpole_core.pipeline.compiled import warm_up
+
+    warm_up()
+
 
 app = make_celery(get_settings())

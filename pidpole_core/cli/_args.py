@@ -157,6 +157,12 @@ def add_design_arguments(d: argparse.ArgumentParser) -> None:
         default=1,
         help="split sampling into N parts run in turn (the result does not change)",
     )
+    g.add_argument(
+        "--threads",
+        type=int,
+        default=1,
+        help="sample N blocks side by side on N cores (1; the result does not change)",
+    )
     g.add_argument("--random-state", type=int, default=0, help="seed of the clustering (0)")
     g.add_argument(
         "--max-ms",
@@ -177,6 +183,8 @@ def space_from_args(args: argparse.Namespace) -> DesignSpace:
         raise UsageError(f"--samples must be >= 1, got {args.samples}")
     if args.shards < 1:
         raise UsageError(f"--shards must be >= 1, got {args.shards}")
+    if args.threads < 1:
+        raise UsageError(f"--threads must be >= 1, got {args.threads}")
     base = PRESETS[args.preset]
     try:
         return DesignSpace(
@@ -198,6 +206,7 @@ def design_options(args: argparse.Namespace) -> dict[str, Any]:
         "pade_order": args.pade_order,
         "stability_pade_order": args.stability_pade_order,
         "shards": args.shards,
+        "threads": args.threads,
         "random_state": args.random_state,
         "stability": args.stability,
         "max_ms": args.max_ms,

@@ -11,7 +11,7 @@ from .._types import ByteArray, DesignKey, FloatArray
 from ..loop import loop_polynomial
 from ..sampling import block_range, block_samples, n_blocks
 from .config import DesignConfig
-from .kernel import _design_gains, _monic
+from .kernel import _design_gains, _monic, resolve_kernel
 
 __all__ = ["page_blocks", "stable_points", "stable_points_many"]
 
@@ -26,6 +26,8 @@ def _block_points(
     packed mask per block of ``[first_block, last_block)``), rows ``(n, 6)`` in sample order.
     The samples of a block are drawn once for all designs: drawing them is most of the cost."""
     loop = _monic(loop_polynomial(config.plant, config.pade_order))
+    # the compiled gains where they pay: the same bits either way
+    kernel = resolve_kernel(config, blocks=last_block - first_block)
     for i, block in enumerate(range(first_block, last_block)):
         start, stop = block_range(config.samples, block)
         unpacked = {
@@ -37,7 +39,7 @@ def _block_points(
         for (pt, kf), mask in unpacked.items():
             if mask.any():
                 sel = specs[:, mask]
-                kps, Ki, Kd = _design_gains(config, loop, pt, sel, (kf,))
+                kps, Ki, Kd = _design_gains(config, loop, pt, sel, (kf,), kernel)
                 yield block, (pt, kf), np.vstack([sel, kps[kf], Ki, Kd]).T
 
 

@@ -66,11 +66,14 @@ def run_design(
     config: DesignConfig,
     shards: int = 1,
     progress: Callable[[int, int], None] | None = None,
+    threads: int = 1,
+    kernel: str = "auto",
 ) -> DesignResult:
     """Sample ``config`` in ``shards`` parts one after another and reduce them.
 
-    The result does not depend on ``shards``. ``progress(blocks_done, blocks_total)`` is called
-    after each block.
+    The result depends neither on ``shards`` nor on ``threads`` (blocks sampled side by side)
+    nor on ``kernel`` (:func:`~pidpole_core.pipeline.kernel.resolve_kernel`).
+    ``progress(blocks_done, blocks_total)`` is called after each block.
     """
     start = time.perf_counter()
     total = n_blocks(config.samples)
@@ -82,7 +85,10 @@ def run_design(
         if progress is not None:
             progress(done, total)
 
-    results = [sample_shard(config, a, b, tick) for a, b in split_blocks(config.samples, shards)]
+    results = [
+        sample_shard(config, a, b, tick, kernel=kernel, threads=threads)
+        for a, b in split_blocks(config.samples, shards)
+    ]
     return reduce_shards(config, results, elapsed=lambda: time.perf_counter() - start)
 
 
@@ -104,6 +110,7 @@ def design(
     max_ms: float | None = None,
     min_pm: float | None = None,
     progress: Callable[[int, int], None] | None = None,
+    threads: int = 1,
 ) -> DesignResult:
     """Robust PID design for ``plant`` by Monte Carlo dominant pole placement.
 
@@ -136,6 +143,9 @@ def design(
         kept point nearest it when the centroid misses a target (``robust_source``).
     progress : callable, optional
         ``progress(blocks_done, blocks_total)`` after each block.
+    threads : int
+        Sample this many blocks side by side (the compiled kernel and numpy release the GIL);
+        never changes the result.
 
     Returns
     -------
@@ -167,4 +177,4 @@ def design(
         max_ms=max_ms,
         min_pm=min_pm,
     )
-    return run_design(config, shards, progress)
+    return run_design(config, shards, progress, threads=threads)

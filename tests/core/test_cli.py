@@ -1,6 +1,7 @@
 """The command line, run as users run it: a subprocess of the installed console script."""
 
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -13,9 +14,10 @@ from tests.helpers import DESIGN_KEYS, ROBUST_KEYS
 PIDPOLE = shutil.which("pidpole") or f"{sys.executable} -m services.cli"
 
 
-def run(*args):
+def run(*args, env=None):
     cmd = [*PIDPOLE.split(), *args]
-    return subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    environ = None if env is None else {**os.environ, **env}
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=120, env=environ)
 
 
 def assert_usage_error(out, fragment):
@@ -56,13 +58,16 @@ def test_design_json_document():
     assert doc["counts"] == lib["counts"] and doc["robust"] == lib["robust"]
 
 
-def test_shards_do_not_change_the_cli_result():
+def test_shards_threads_and_kernels_do_not_change_the_cli_result():
     base = ["design", "--plant", "G9", "--samples", "140000", "--seed", "2", "--json"]
     one = json.loads(run(*base, "--shards", "1").stdout)
     seven = json.loads(run(*base, "--shards", "7").stdout)
-    for doc in (one, seven):
+    threads = json.loads(run(*base, "--threads", "2").stdout)
+    numpy_path = json.loads(run(*base, "--threads", "2", env={"PIDPOLE_KERNEL": "numpy"}).stdout)
+    compiled = json.loads(run(*base, env={"PIDPOLE_KERNEL": "numba"}).stdout)
+    for doc in (one, seven, threads, numpy_path, compiled):
         doc.pop("timing")
-    assert one == seven
+    assert one == seven == threads == numpy_path == compiled
 
 
 def test_explicit_plant_and_ranges():
@@ -122,6 +127,7 @@ def test_table_output_is_readable():
         (["design", "--plant", "G1", "--kp-from", "s7"], "kp_from"),
         (["design", "--plant", "G1", "--formulas", "printed", "--pade-order", "5"], "order 3"),
         (["design", "--plant", "G1", "--shards", "0"], "--shards"),
+        (["design", "--plant", "G1", "--threads", "0"], "--threads"),
         (["frobnicate"], "invalid choice"),
         ([], "required"),
     ],

@@ -93,11 +93,11 @@ def test_a_transient_database_fault_in_a_step_is_retried_not_fatal(sqlite_url, m
 
     real, faults = steps.sample_shard, list[int]()
 
-    def flaky(url, job_id, index):
+    def flaky(url, job_id, index, *rest):
         if index == 1 and not faults:
             faults.append(index)
             raise OperationalError("UPDATE shards", {}, ConnectionRefusedError("refused"))
-        return real(url, job_id, index)
+        return real(url, job_id, index, *rest)
 
     monkeypatch.setattr(steps, "sample_shard", flaky)
     with embedded(sqlite_url) as c:
@@ -114,10 +114,10 @@ def test_a_job_that_keeps_losing_its_work_fails_with_the_reason(sqlite_url, monk
 
     real = steps.sample_shard
 
-    def lost(url, job_id, index):
+    def lost(url, job_id, index, *rest):
         if index == 0:
             raise OperationalError("UPDATE shards", {}, ConnectionRefusedError("refused"))
-        return real(url, job_id, index)
+        return real(url, job_id, index, *rest)
 
     monkeypatch.setattr(steps, "sample_shard", lost)
     with embedded(sqlite_url, stall_timeout=3.0) as c:

@@ -1,0 +1,135 @@
+"""The compiled kernel gives the numpy path's results bit for bit (issue 14): the numpy path is
+the reference, over random plants, boxes, seeds, design and stability orders; threads never
+change a number either."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from pidpole_core import SOPTD, design, test_bench
+from pidpole_core.gains import kp_expressions
+from pidpole_core.loop import loop_polynomial
+from pidpole_core.pipeline import design_config, sample_shard, stable_points
+from pidpole_core.pipeline import kernel as kernel_module
+from pidpole_core.pipeline.compiled import block_gains, cache_dir
+from pidpole_core.pipeline.kernel import _design_gains, _monic, resolve_kernel
+from pidpole_core.sampling import BLOCK_SIZE, DesignSpace, block_samples, n_blocks
+
+
+def same_shards(a, b, designs) -> None:
+    for key in designs:
+        assert np.array_equal(a.block_counts[key], b.block_counts[key]), key
+        assert np.array_equal(a.block_sums[key], b.block_sums[key]), key  # bits: no tolerance
+        assert all(np.array_equal(x, y) for x, y in zip(a.masks[key], b.masks[key], strict=True))
+
+
+plants = st.builds(
+    SOPTD,
+    K=st.floats(0.01, 20) | st.floats(-20, -0.01),
+    L=st.floats(0.05, 12),
+    T=st.floats(0.05, 8),
+    zeta=st.floats(0.1, 5),
+)
+
+
+@st.composite
+def boxes(draw):
+    def rng(lo, hi):
+        a = draw(st.floats(lo, hi))
+        return a, a + draw(st.floats(0.01, hi))
+
+    return DesignSpace(m=rng(0.0, 12.0), zeta_cl=rng(0.05, 3.0), omega_cl=rng(0.01, 3.0))
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=list(HealthCheck))
+@given(
+    plant=plants,
+    space=boxes(),
+    seed=st.integers(0, 2**32),
+    order=st.sampled_from([1, 2, 3, 4, 6]),
+    check=st.sampled_from([None, 2, 3, 5]),
+    samples=st.integers(1, BLOCK_SIZE + 5000),
+)
+def test_the_compiled_kernel_equals_the_numpy_path(plant, space, seed, order, check, samples):
+    cfg = design_config(plant, samples, seed, space=space, pade_order=order,
+                        stability_pade_order=check, kp_from=kp_expressions(order))  # fmt: skip
+    blocks = n_blocks(samples)
+    numpy_path = sample_shard(cfg, 0, blocks, kernel="numpy")
+    compiled = sample_shard(cfg, 0, blocks, kernel="numba")
+    same_shards(numpy_path, compiled, cfg.designs)
+    # the gains themselves, every candidate, stable or not (inf and nan included)
+    loop = _monic(loop_polynomial(plant, order))
+    specs = block_samples(space, seed, 0, samples)
+    for pt in cfg.pole_types:
+        a = _design_gains(cfg, loop, pt, specs, cfg.kp_from, "numpy")
+        b = block_gains(loop, order, pt, specs, cfg.kp_from)
+        for x, y in zip((a[1], a[2], *a[0].values()), (b[1], b[2], *b[0].values()), strict=True):
+            assert np.array_equal(x, y, equal_nan=True)
+
+
+def test_the_bench_designs_and_their_points_are_identical_with_either_kernel(monkeypatch):
+    for name in ("G1", "G5", "G9"):
+        cfg = design_config(test_bench()[name], 3 * BLOCK_SIZE + 17, 4, preset="published")
+        a = sample_shard(cfg, 0, 4, kernel="numpy")
+        b = sample_shard(cfg, 0, 4, kernel="numba")
+        same_shards(a, b, cfg.designs)
+        key = ("real", "s1")
+        monkeypatch.setenv("PIDPOLE_KERNEL", "numpy")
+        pa = stable_points(cfg, a.masks[key], *key)
+        monkeypatch.setenv("PIDPOLE_KERNEL", "numba")
+        pb = stable_points(cfg, a.masks[key], *key)
+        assert np.array_equal(pa, pb)
+
+
+def test_the_exact_delay_test_is_identical_with_compiled_gains():
+    cfg = design_config(test_bench()["G5"], BLOCK_SIZE // 4, 2, preset="published",
+                        stability="exact")  # fmt: skip
+    same_shards(sample_shard(cfg, 0, 1, kernel="numpy"), sample_shard(cfg, 0, 1, kernel="numba"),
+                cfg.designs)  # fmt: skip
+
+
+@pytest.mark.parametrize("threads", [2, 3])
+def test_threads_never_change_a_number(threads):
+    cfg = design_config(test_bench()["G7"], 5 * BLOCK_SIZE + 3, 9, preset="published")
+    one = sample_shard(cfg, 0, n_blocks(cfg.samples))
+    many = sample_shard(cfg, 0, n_blocks(cfg.samples), threads=threads)
+    same_shards(one, many, cfg.designs)
+    for a, b in zip(one.positions["real", "s1"], many.positions["real", "s1"], strict=True):
+        assert (a is None) == (b is None)
+        if a is not None and b is not None:
+            assert np.array_equal(a, b)
+    serial = design(test_bench()["G7"], 2 * BLOCK_SIZE, 9, preset="published").to_dict()
+    threaded = design(test_bench()["G7"], 2 * BLOCK_SIZE, 9, preset="published",
+                      threads=threads).to_dict()  # fmt: skip
+    serial.pop("timing"), threaded.pop("timing")
+    assert serial == threaded
+
+
+def test_the_kernel_choice():
+    cfg = design_config(test_bench()["G5"], 1000, 1, preset="published")
+    assert resolve_kernel(cfg) == "numba" and resolve_kernel(cfg, "numpy") == "numpy"
+    printed = design_config(test_bench()["G5"], 1000, 1, preset="published", formulas="printed")
+    assert resolve_kernel(printed, "numba") == "numpy"  # the misprints keep the numpy path
+    with pytest.raises(ValueError, match="kernel must be"):
+        resolve_kernel(cfg, "fortran")
+    with pytest.raises(ValueError, match="threads must be"):
+        sample_shard(cfg, 0, 1, threads=0)
+
+
+def test_the_generated_kernels_are_cached_where_configured(tmp_path, monkeypatch):
+    import pidpole_core.pipeline.compiled as compiled
+
+    monkeypatch.setenv("PIDPOLE_KERNEL_CACHE", str(tmp_path / "kernels"))
+    assert cache_dir() == tmp_path / "kernels"
+    compiled._module.cache_clear()
+    try:
+        cfg = design_config(test_bench()["G5"], 5000, 1, preset="published")
+        a = sample_shard(cfg, 0, 1, kernel="numba")
+        written = list((tmp_path / "kernels").glob("pidpole_kernel_r3_c3_*.py"))
+        assert len(written) == 1 and "do not edit" in written[0].read_text()
+        same_shards(a, kernel_module.sample_shard(cfg, 0, 1, kernel="numpy"), cfg.designs)
+    finally:
+        compiled._module.cache_clear()
