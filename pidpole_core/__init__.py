@@ -19,20 +19,60 @@ steps) stay in their modules: :mod:`pidpole_core.pade`, :mod:`pidpole_core.loop`
 """
 
 from importlib.metadata import PackageNotFoundError, version
+from typing import TYPE_CHECKING
 
-from .baselines import amigo, baseline_gains, imc, simc
-from .compare import compare
-from .delay import exact_margins, exact_stable
-from .gains import POLE_TYPES, gains
-from .loop import controller_transfer_function, loop_transfer_function
-from .measures import MEASURE_KEYS, Evaluation, evaluate
-from .pipeline import DesignConfig, DesignResult, design
-from .plant import SOPTD, test_bench
-from .responses import responses
-from .robustness import iso_performance, max_allowable_perturbation
-from .rules import TuningRule, fit_tuning_rules
-from .sampling import PRESETS, DesignSpace
-from .study import StudyResult, study
+from ._lazy import install_lazy_exports
+
+if TYPE_CHECKING:
+    from .baselines import amigo, baseline_gains, imc, simc
+    from .compare import compare
+    from .delay import exact_margins, exact_stable
+    from .gains import POLE_TYPES, gains
+    from .loop import controller_transfer_function, loop_transfer_function
+    from .measures import MEASURE_KEYS, Evaluation, evaluate
+    from .pipeline import DesignConfig, DesignResult, design
+    from .plant import SOPTD, test_bench
+    from .responses import responses
+    from .robustness import iso_performance, max_allowable_perturbation
+    from .rules import TuningRule, fit_tuning_rules
+    from .sampling import PRESETS, DesignSpace
+    from .study import StudyResult, study
+
+#: where each public name lives: imported on first use (PEP 562), so that a command's
+#: ``--help`` does not load scipy, scikit-learn and python-control
+_EXPORTS = {
+    "DesignConfig": ".pipeline",
+    "DesignResult": ".pipeline",
+    "DesignSpace": ".sampling",
+    "Evaluation": ".measures",
+    "MEASURE_KEYS": ".measures",
+    "POLE_TYPES": ".gains",
+    "PRESETS": ".sampling",
+    "SOPTD": ".plant",
+    "StudyResult": ".study",
+    "TuningRule": ".rules",
+    "amigo": ".baselines",
+    "baseline_gains": ".baselines",
+    "compare": ".compare",
+    "controller_transfer_function": ".loop",
+    "design": ".pipeline",
+    "evaluate": ".measures",
+    "exact_margins": ".delay",
+    "exact_stable": ".delay",
+    "fit_tuning_rules": ".rules",
+    "gains": ".gains",
+    "imc": ".baselines",
+    "iso_performance": ".robustness",
+    "loop_transfer_function": ".loop",
+    "max_allowable_perturbation": ".robustness",
+    "responses": ".responses",
+    "simc": ".baselines",
+    "study": ".study",
+    "test_bench": ".plant",
+}
+
+
+install_lazy_exports(__name__, _EXPORTS)
 
 try:
     __version__ = version("pidpole")

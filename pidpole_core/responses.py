@@ -21,12 +21,12 @@ import numpy as np
 from scipy import linalg
 
 from ._types import FloatArray
+from .choices import ANTI_WINDUP
 from .lti import impulse_on_grid, realise
 from .measures import PAPER_MEASURES, evaluate, pade_loop
 from .plant import SOPTD
 
 #: ways to keep the integrator in step with a saturated actuator
-ANTI_WINDUP = ("back-calculation", "conditional", "none")
 
 __all__ = [
     "ANTI_WINDUP",

@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from .choices import SCALINGS, TERM_CHOICES
 from .measures import evaluate
 from .pipeline import design
 from .plant import SOPTD, test_bench
@@ -69,9 +70,6 @@ STATED = {
 }
 CANDIDATES = {gain: (_LINEAR, terms) for gain, terms in STATED.items()}
 #: what a rule fits (see the module docstring)
-SCALINGS = ("none", "K", "dc_gain")
-#: how the term set is chosen
-TERM_CHOICES = ("auto", "stated", "linear", "best")
 
 
 def scaled_label(gain: str, scaling: str) -> str:

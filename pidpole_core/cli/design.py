@@ -3,14 +3,13 @@
 from __future__ import annotations
 
 import argparse
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from ..baselines import baseline_gains
-from ..compare import compare
-from ..pipeline import DesignResult, design
+if TYPE_CHECKING:
+    from ..pipeline import DesignResult
+
+from ..choices import ANTI_WINDUP
 from ..plant import SOPTD
-from ..responses import ANTI_WINDUP
-from ..robustness import ISO_MEASURES, iso_performance
 from ._args import (
     UsageError,
     add_design_arguments,
@@ -101,6 +100,8 @@ def add_commands(sub: Any) -> None:
 
 def run_design(args: argparse.Namespace, plant: SOPTD) -> DesignResult:
     """The design the arguments ask for, with a progress bar over the sampled blocks."""
+    from ..pipeline import design
+
     options = design_options(args)
     bar = progress_bar(args, "sampling", "block")
 
@@ -188,6 +189,8 @@ def cmd_design(args: argparse.Namespace) -> int:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
+    from ..compare import compare
+
     plant = plant_from_args(args)
     result = run_design(args, plant)
     doc = compare(plant, result, seed=args.seed)
@@ -213,7 +216,9 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
+    from ..baselines import baseline_gains
     from ..figures import FORMATS, plot_contours, plot_pole_zero, plot_region, plot_responses, save
+    from ..robustness import ISO_MEASURES, iso_performance
 
     if not args.out.lower().endswith(FORMATS):
         raise UsageError(f"--out must end in {' or '.join(FORMATS)}")

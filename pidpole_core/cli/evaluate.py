@@ -6,8 +6,6 @@ import argparse
 from typing import Any
 
 from ..forms import filter_time
-from ..measures import MEASURE_KEYS, evaluate
-from ..robustness import iso_performance, max_allowable_perturbation
 from ._args import (
     UsageError,
     add_gains_argument,
@@ -61,6 +59,8 @@ def add_commands(sub: Any) -> None:
 
 
 def cmd_metrics(args: argparse.Namespace) -> int:
+    from ..measures import MEASURE_KEYS, evaluate
+
     plant, gains = plant_from_args(args), gains_from_args(args)
     try:
         Tf = filter_time(gains[0], gains[2], args.filter_n, args.filter_tf)
@@ -93,6 +93,8 @@ def cmd_metrics(args: argparse.Namespace) -> int:
 
 
 def cmd_robustness(args: argparse.Namespace) -> int:
+    from ..robustness import iso_performance, max_allowable_perturbation
+
     plant, gains = plant_from_args(args), gains_from_args(args)
     if args.plants < 1:
         raise UsageError("--plants must be >= 1")

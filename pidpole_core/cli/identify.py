@@ -5,9 +5,11 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from ..identify import Identification, identify, read_csv
+if TYPE_CHECKING:
+    from ..identify import Identification
+
 from ..reduce import half_rule
 from ._args import UsageError, add_output_arguments
 from ._output import fmt, print_json
@@ -71,6 +73,8 @@ def format_identification(res: Identification, source: str) -> str:
 
 
 def cmd_identify(args: argparse.Namespace) -> int:
+    from ..identify import identify, read_csv
+
     try:
         t, u, y = read_csv(args.data, time=args.time, input=args.input, output=args.output)
     except OSError as exc:

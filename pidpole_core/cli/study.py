@@ -9,17 +9,9 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from ..choices import SCALINGS, TERM_CHOICES
 from ..gains import POLE_TYPES
 from ..plant import SOPTD, test_bench
-from ..rules import (
-    SCALINGS,
-    TERM_CHOICES,
-    apply_rules,
-    fit_bench_rules,
-    read_designs,
-    rules_document,
-    scaled_label,
-)
 from ._args import (
     UsageError,
     add_output_arguments,
@@ -164,6 +156,8 @@ def cmd_study(args: argparse.Namespace) -> int:
 
 
 def format_study(doc: dict[str, Any]) -> str:
+    from ..rules import scaled_label
+
     lines = [
         f"{'plant':6} {'poles':8} {'Kp':>9} {'Ki':>9} {'Kd':>9} {'Ms':>7} {'dmax':>5}",
     ]
@@ -210,6 +204,7 @@ def format_study(doc: dict[str, Any]) -> str:
 
 
 def cmd_rule(args: argparse.Namespace) -> int:
+    from ..rules import apply_rules, fit_bench_rules
     from ..study import rules_from_document
 
     plant = plant_from_args(args)
@@ -273,6 +268,8 @@ def cmd_rule(args: argparse.Namespace) -> int:
 
 
 def cmd_fit_rules(args: argparse.Namespace) -> int:
+    from ..rules import read_designs, rules_document, scaled_label
+
     try:
         with open(args.designs, encoding="utf-8-sig") as fh:
             designs = read_designs(fh.read())

@@ -70,3 +70,23 @@ print(json.dumps({{"modules": len(names), "loaded": loaded}}))
     report = json.loads(out.stdout)
     assert report["modules"] > 20
     assert report["loaded"] == []
+
+
+def test_the_command_lines_help_loads_none_of_the_heavy_libraries():
+    # issue 14: `pidpole --help` took 0.57 s importing scipy, scikit-learn and python-control
+    code = (
+        "import sys, contextlib, io\n"
+        "from services.cli import main\n"
+        "with contextlib.redirect_stdout(io.StringIO()):\n"
+        "    for argv in (['--help'], ['design', '--help'], ['study', '--help']):\n"
+        "        try:\n"
+        "            main(argv)\n"
+        "        except SystemExit:\n"
+        "            pass\n"
+        "heavy = ('scipy', 'sklearn', 'control', 'statsmodels', 'matplotlib', 'numba', 'celery',"
+        " 'sqlalchemy', 'fastapi')\n"
+        "print(sorted(m for m in heavy if m in sys.modules))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[]", out.stdout
