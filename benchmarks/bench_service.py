@@ -44,7 +44,7 @@ def _serve(settings: Settings):
     return serve_live(create_app(settings, migrate=True))
 
 
-async def _burst(base: str, n: int, concurrency: int) -> list[float]:
+async def _burst(base: str, n: int, concurrency: int) -> list[tuple[float, str]]:
     sem = asyncio.Semaphore(concurrency)
     body = {"plant": {"name": "G5"}, "samples": 1000, "seed": 1}
     async with httpx.AsyncClient(base_url=base, timeout=60) as client:
@@ -54,7 +54,7 @@ async def _burst(base: str, n: int, concurrency: int) -> list[float]:
                 t0 = time.perf_counter()
                 r = await client.post("/v1/jobs", json=body)
                 assert r.status_code == 202, r.text
-                return time.perf_counter() - t0
+                return time.perf_counter() - t0, r.json()["id"]
 
         return await asyncio.gather(*(one() for _ in range(n)))
 
@@ -142,10 +142,14 @@ def main(argv=None) -> int:
     server, thread, base = _serve(Settings(**settings))
     r = redis.Redis.from_url(args.redis)
     try:
-        lat = asyncio.run(_burst(base, args.burst, args.concurrency))
+        burst = asyncio.run(_burst(base, args.burst, args.concurrency))
+        lat = [seconds for seconds, _ in burst]
         lat_sorted = sorted(lat)
         p99 = lat_sorted[min(len(lat) - 1, int(0.99 * len(lat)))]
-        for key in r.scan_iter(f"{prefix}*"):  # drop the burst's queued shards
+        with httpx.Client(base_url=base, timeout=60) as client:
+            for _, job_id in burst:  # cancelled, so the recovery sweep leaves them alone
+                client.delete(f"/v1/jobs/{job_id}")
+        for key in r.scan_iter(f"{prefix}*"):  # and their queued shards dropped
             r.delete(key)
 
         body = {"plant": {"name": "G9"}, "samples": args.samples, "seed": 1, "preset": "published"}

@@ -42,6 +42,20 @@ class Dispatcher(Protocol):
         """Record and queue these units of work."""
         ...
 
+    def prepare(self, units: Sequence[Unit]) -> dict[Unit, str]:
+        r"""New task ids for ``units``, announced to the executor; the caller stores them
+        (:func:`services.units.add_dispatch_rows`) in its transaction, commits, then
+        :meth:`send`\ s them (or :meth:`forget`\ s them when the commit fails)."""
+        ...
+
+    def send(self, ids: dict[Unit, str]) -> None:
+        """Queue units whose task ids are committed."""
+        ...
+
+    def forget(self, ids: dict[Unit, str]) -> None:
+        """Prepared ids that were never committed."""
+        ...
+
     def submit_shards(self, job_id: str, indices: Sequence[int]) -> None:
         """Queue the sampling of these shards."""
         ...
@@ -93,16 +107,26 @@ class BaseDispatcher:
     def _forget(self, task_ids: Sequence[str]) -> None:
         """The ids were expected but their recording failed."""
 
-    def submit(self, units: Sequence[Unit]) -> None:
+    def prepare(self, units: Sequence[Unit]) -> dict[Unit, str]:
         ids = {u: new_task_id() for u in units}
         self._expect(list(ids.values()))
+        return ids
+
+    def send(self, ids: dict[Unit, str]) -> None:
+        for unit, task_id in ids.items():
+            self._send(unit, task_id)
+
+    def forget(self, ids: dict[Unit, str]) -> None:
+        self._forget(list(ids.values()))
+
+    def submit(self, units: Sequence[Unit]) -> None:
+        ids = self.prepare(units)
         try:
             record_dispatch(self.url, ids)
         except Exception:
-            self._forget(list(ids.values()))
+            self.forget(ids)
             raise
-        for unit in units:
-            self._send(unit, ids[unit])
+        self.send(ids)
 
     def submit_shards(self, job_id: str, indices: Sequence[int]) -> None:
         self.submit([Unit("shard", job_id, int(i)) for i in indices])

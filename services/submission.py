@@ -5,6 +5,8 @@ Errors are typed (:mod:`services.errors`): the API maps them to 422, 429 and 503
 
 from __future__ import annotations
 
+import threading
+from collections import defaultdict
 from collections.abc import Callable, Sequence
 
 from sqlalchemy import func, select, update
@@ -19,6 +21,7 @@ from .queries import owned_by
 from .schemas import JobIn, StudyIn
 from .settings import Settings
 from .studies import create_study, fail_study
+from .units import Unit, add_dispatch_rows
 
 
 def _check_samples(samples: int, settings: Settings) -> None:
@@ -26,6 +29,16 @@ def _check_samples(samples: int, settings: Settings) -> None:
         raise InvalidRequest(
             ("body", "samples"), f"samples must be <= {settings.max_samples} on this service"
         )
+
+
+_ADMISSIONS: dict[str, threading.Lock] = defaultdict(threading.Lock)
+
+
+def _admission(owner: str | None) -> threading.Lock:
+    """This process's lock of a key's admissions. The database's lock (:func:`_admit`) makes
+    the limits hold across processes; this one makes the submitters of one process wait in
+    turn instead of in SQLite's busy-wait sleeps (which gave a 2 s p99 in a burst of 20)."""
+    return _ADMISSIONS[owner or ""]
 
 
 def _admit(
@@ -64,10 +77,15 @@ def _admit(
             f"{samples} samples in all is more than a key may have active on this service "
             f"({budget})",
         )
-    requests = session.execute(
-        select(Job.request).where(owned_by(Job, owner), Job.status.in_(ACTIVE))
-    ).scalars()
-    running = sum(int(r.get("samples", 0)) for r in requests)
+    # summed by the database (JSON extraction on SQLite and PostgreSQL alike): a key's
+    # hundreds of queued jobs are never loaded to be counted
+    running = int(
+        session.execute(
+            select(func.coalesce(func.sum(Job.request["samples"].as_integer()), 0)).where(
+                owned_by(Job, owner), Job.status.in_(ACTIVE)
+            )
+        ).scalar_one()
+    )
     if running + samples > budget:
         raise TooManyActive(
             f"this key's active jobs have {running} samples to go and {samples} more would "
@@ -76,27 +94,31 @@ def _admit(
         )
 
 
+def _prepare(session: Session, dispatcher: Dispatcher, jobs: Sequence[Job]) -> dict[Unit, str]:
+    """Task ids for the jobs' shards, stored in the submission's own transaction (one write
+    transaction per submission: a burst of them waits less for SQLite's lock)."""
+    ids = dispatcher.prepare([Unit("shard", job.id, sh.index) for job in jobs for sh in job.shards])
+    add_dispatch_rows(session, ids)
+    return ids
+
+
 def _dispatch(
-    session: Session,
     dispatcher: Dispatcher,
-    jobs: Sequence[Job],
+    ids: dict[Unit, str],
     fail: Callable[[str], None],
     what: str,
     record: dict[str, str],
 ) -> None:
-    """Queue the jobs' shards and commit their task ids. When the broker refuses, record the
-    failure through ``fail`` (tasks already published find their job failed and do nothing)
-    and raise :class:`QueueUnavailable`."""
+    """Queue the committed shards. When the broker refuses, record the failure through
+    ``fail`` (tasks already published find their job failed and do nothing) and raise
+    :class:`QueueUnavailable`."""
     try:
-        for job in jobs:
-            dispatcher.submit_shards(job.id, [sh.index for sh in job.shards])
+        dispatcher.send(ids)
     except Exception as exc:  # broker down: say so, keep the record, run nothing
-        session.rollback()
         fail(f"broker unavailable at submission, nothing ran: {type(exc).__name__}")
         raise QueueUnavailable(
             f"the job queue is unavailable; the {what} was not queued, submit again", record
         ) from None
-    session.commit()
 
 
 def submit_job(
@@ -104,14 +126,21 @@ def submit_job(
 ) -> Job:
     """Validate against the service's limits, store the job with its shards, queue them."""
     _check_samples(job_in.samples, settings)
-    _admit(session, Job, owner, settings, job_in.samples, retry_after=10)
-    job = create_job(session, job_in, owner, settings.shard_samples)
-    session.commit()  # the job exists before any task can look for it
+    ids: dict[Unit, str] = {}
+    with _admission(owner):
+        try:
+            _admit(session, Job, owner, settings, job_in.samples, retry_after=10)
+            job = create_job(session, job_in, owner, settings.shard_samples)
+            ids = _prepare(session, dispatcher, [job])
+            session.commit()  # the job exists before any task can look for it
+        except Exception:
+            session.rollback()  # and the key's lock is free again
+            dispatcher.forget(ids)
+            raise
     url = settings.database_url
     _dispatch(
-        session,
         dispatcher,
-        [job],
+        ids,
         lambda why: fail_job(url, job.id, why),
         "job",
         {"job_id": job.id},
@@ -134,9 +163,18 @@ def submit_study(
             ("body", "plants"),
             f"at most {settings.max_study_plants} plants per study on this service",
         )
-    _admit(session, Study, owner, settings, study_in.samples * len(study_in.plants), retry_after=30)
-    study, jobs = create_study(session, study_in, owner, settings.shard_samples)
-    session.commit()  # the study and its jobs exist before any task looks for them
+    samples = study_in.samples * len(study_in.named_plants())
+    ids: dict[Unit, str] = {}
+    with _admission(owner):
+        try:
+            _admit(session, Study, owner, settings, samples, retry_after=30)
+            study, jobs = create_study(session, study_in, owner, settings.shard_samples)
+            ids = _prepare(session, dispatcher, jobs)
+            session.commit()  # the study and its jobs exist before any task looks for them
+        except Exception:
+            session.rollback()
+            dispatcher.forget(ids)
+            raise
     url = settings.database_url
 
     def fail(why: str) -> None:  # the study and every one of its jobs
@@ -144,6 +182,6 @@ def submit_study(
         for job in jobs:
             fail_job(url, job.id, why)
 
-    _dispatch(session, dispatcher, jobs, fail, "study", {"study_id": study.id})
+    _dispatch(dispatcher, ids, fail, "study", {"study_id": study.id})
     session.refresh(study)
     return study

@@ -67,6 +67,14 @@ def record_dispatch(url: str, ids: Mapping[Unit, str]) -> None:
     anything is sent: a message never runs without its row."""
     if not ids:
         return
+    with session_scope(url) as s:
+        add_dispatch_rows(s, ids)
+
+
+def add_dispatch_rows(s: Session, ids: Mapping[Unit, str]) -> None:
+    """:func:`record_dispatch` inside the caller's transaction (the caller commits)."""
+    if not ids:
+        return
     now = utcnow()
     rows = [
         {
@@ -78,17 +86,16 @@ def record_dispatch(url: str, ids: Mapping[Unit, str]) -> None:
         }
         for u, tid in ids.items()
     ]
-    with session_scope(url) as s:
-        insert = insert_for(s)
-        for start in range(0, len(rows), 500):
-            stmt = insert(Task).values(rows[start : start + 500])
-            # a unit dispatched again keeps its heartbeat: a running copy stays visible
-            s.execute(
-                stmt.on_conflict_do_update(
-                    index_elements=[Task.key],
-                    set_={"task_id": stmt.excluded.task_id, "dispatched_at": now},
-                )
+    insert = insert_for(s)
+    for start in range(0, len(rows), 500):
+        stmt = insert(Task).values(rows[start : start + 500])
+        # a unit dispatched again keeps its heartbeat: a running copy stays visible
+        s.execute(
+            stmt.on_conflict_do_update(
+                index_elements=[Task.key],
+                set_={"task_id": stmt.excluded.task_id, "dispatched_at": now},
             )
+        )
 
 
 def task_rows(s: Session, keys: Sequence[str]) -> dict[str, Task]:
