@@ -130,9 +130,11 @@ def _iso_grid(
     pairs: Sequence[tuple[str, str]],
     cell: Callable[[SOPTD], dict[str, Any]],
     keys: Sequence[str],
+    progress: Callable[[int, int], None] | None = None,
 ) -> dict[str, Any]:
     if not (0 < d < 1):
         raise ValueError("d must lie in (0, 1)")
+    total, done = len(pairs) * n * n, 0
     out: dict[str, Any] = {"d": float(d), "n": int(n), "pairs": {}}
     nominal = {"L": plant.L, "T": plant.T, "zeta": plant.zeta}
     for a, b in pairs:
@@ -146,6 +148,9 @@ def _iso_grid(
                 values = cell(SOPTD(plant.K, params["L"], params["T"], params["zeta"]))
                 for m in (*keys, "stable"):
                     grids[m][j, i] = values[m]
+                done += 1
+                if progress is not None:
+                    progress(done, total)
         out["pairs"][f"{a},{b}"] = {a: xa, b: xb, "x": a, "y": b, "grids": grids}
     return out
 
@@ -158,18 +163,20 @@ def iso_performance(
     n: int = 11,
     pairs: Sequence[tuple[str, str]] = PAIRS,
     pade_order: int = 3,
+    progress: Callable[[int, int], None] | None = None,
 ) -> dict[str, Any]:
     """The paper's 11 measures (and Ms, Mt) on ``n x n`` grids over pairs of parameters.
 
     For each pair, the two parameters sweep ``[p (1 - d), p (1 + d)]`` with the third at its
     nominal value. Unstable grid points hold ``inf`` norms (see :func:`evaluate`).
+    ``progress(cells_done, cells_total)`` is called after each grid point.
     """
 
     def cell(p: SOPTD) -> dict[str, Any]:
         ev = evaluate(p, gains, pade_order=pade_order, exact=False)
         return {**{m: ev[m] for m in ISO_MEASURES}, "stable": ev.stable}
 
-    return _iso_grid(plant, d, n, pairs, cell, ISO_MEASURES)
+    return _iso_grid(plant, d, n, pairs, cell, ISO_MEASURES, progress)
 
 
 def iso_peaks(

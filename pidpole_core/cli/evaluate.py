@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 from typing import Any
 
 from ..forms import filter_time
@@ -14,7 +15,7 @@ from ._args import (
     gains_from_args,
     plant_from_args,
 )
-from ._output import fmt, print_json
+from ._output import fmt, print_json, progress_bar
 
 
 def add_commands(sub: Any) -> None:
@@ -54,6 +55,12 @@ def add_commands(sub: Any) -> None:
     r.add_argument("--iso", action="store_true", help="also compute iso-performance grids")
     r.add_argument("--d", type=float, default=0.5, help="iso grid half-width as a fraction (0.5)")
     r.add_argument("--grid", type=int, default=11, help="iso grid points per axis (11)")
+    r.add_argument(
+        "--measure",
+        dest="measure_iso",
+        default="Ms",
+        help="the measure whose iso grids the text output shows (Ms; --json has all)",
+    )
     add_output_arguments(r)
     r.set_defaults(func=cmd_robustness)
 
@@ -93,11 +100,16 @@ def cmd_metrics(args: argparse.Namespace) -> int:
 
 
 def cmd_robustness(args: argparse.Namespace) -> int:
-    from ..robustness import iso_performance, max_allowable_perturbation
+    from ..robustness import ISO_MEASURES, iso_performance, max_allowable_perturbation
 
     plant, gains = plant_from_args(args), gains_from_args(args)
     if args.plants < 1:
         raise UsageError("--plants must be >= 1")
+    if args.iso:  # checked before any work
+        if not 0 < args.d < 1 or args.grid < 2:
+            raise UsageError("--d must lie in (0, 1) and --grid be >= 2")
+        if args.measure_iso not in ISO_MEASURES:
+            raise UsageError(f"--measure must be one of {', '.join(ISO_MEASURES)}")
     try:
         doc = max_allowable_perturbation(
             plant, gains, n_plants=args.plants, seed=args.seed, pade_order=args.pade_order
@@ -105,9 +117,18 @@ def cmd_robustness(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     if args.iso:
-        if not 0 < args.d < 1 or args.grid < 2:
-            raise UsageError("--d must lie in (0, 1) and --grid be >= 2")
-        doc["iso"] = iso_performance(plant, gains, d=args.d, n=args.grid)
+        bar = progress_bar(args, "iso-performance grids", "point")
+
+        def progress(done: int, total: int) -> None:
+            if bar is not None:
+                bar.total = total
+                bar.update(done - bar.n)
+
+        try:
+            doc["iso"] = iso_performance(plant, gains, d=args.d, n=args.grid, progress=progress)
+        finally:
+            if bar is not None:
+                bar.close()
     if args.json:
         print_json(doc)
         return 0
@@ -123,4 +144,25 @@ def cmd_robustness(args: argparse.Namespace) -> int:
         doc["levels"], doc["pade"]["stable_fraction"], doc["exact"]["stable_fraction"], strict=True
     ):
         print(f"  {100 * d:4.0f} %   {100 * fp:10.1f} %   {100 * fe:10.1f} %")
+    if args.iso:
+        print(format_iso(doc["iso"], args.measure_iso))
     return 0
+
+
+def format_iso(iso: dict[str, Any], measure: str) -> str:
+    """The iso-performance grid of ``measure`` for each parameter pair, as text tables (rows:
+    the second parameter, columns: the first; "-" where the loop is unstable)."""
+    lines = [f"iso-performance grids of {measure} (rows: 2nd parameter; '-': unstable; "
+             "--json has every measure):"]  # fmt: skip
+    for pair in iso["pairs"].values():
+        x, y = pair["x"], pair["y"]
+        xs, ys = pair[x], pair[y]
+        grid, stable = pair["grids"][measure], pair["grids"]["stable"]
+        lines.append(f"  {y} \\ {x}  " + " ".join(f"{v:>7.3g}" for v in xs))
+        for j, yv in enumerate(ys):
+            cells = [
+                f"{grid[j][i]:>7.3g}" if stable[j][i] and math.isfinite(grid[j][i]) else "      -"
+                for i in range(len(xs))
+            ]
+            lines.append(f"  {yv:>{len(y) + len(x) + 4}.3g} " + " ".join(cells))
+    return "\n".join(lines)

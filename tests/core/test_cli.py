@@ -531,3 +531,39 @@ def test_a_model_file_of_the_wrong_shape_exits_2(tmp_path):
     path = tmp_path / "model.json"
     path.write_text('{"plant": [1, 1, 1, 1]}', encoding="utf-8")
     assert_usage_error(run("design", "--model", str(path)), "not a model document")
+
+
+def test_robustness_iso_prints_its_grids_in_text_and_checks_the_measure_first():
+    out = run("robustness", "--plant", "G5", "--gains", "0.6", "0.35", "0.3", "--iso",
+              "--grid", "3", "--plants", "50", "--measure", "Mt")  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    text = out.stdout
+    assert "iso-performance grids of Mt" in text
+    for header in ("T \\ L", "zeta \\ L", "zeta \\ T"):
+        assert header in text
+    # the grid's centre is the nominal plant: its Mt is the one metrics prints
+    metrics = run("metrics", "--plant", "G5", "--gains", "0.6", "0.35", "0.3", "--json")
+    mt = json.loads(metrics.stdout)["Mt"]
+    rows = [line.split() for line in text.splitlines() if line.strip().startswith("1 ")]
+    assert rows and f"{mt:.3g}" in rows[0], (rows, mt)
+    assert_usage_error(
+        run("robustness", "--plant", "G5", "--gains", "1", "1", "1", "--iso", "--measure", "x"),
+        "--measure",
+    )
+
+
+def test_progress_is_plain_lines_when_stderr_is_not_a_terminal(capsys):
+    from pidpole_core.cli._output import LineProgress
+
+    bar = LineProgress("sampling", "block", quiet=0.0, every=0.0)
+    bar.total = 4
+    for _ in range(4):
+        bar.update(1)
+    bar.close()
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert lines[0].startswith("pidpole: sampling: 1/4 blocks (25 %)")
+    assert lines[-1].endswith("done") and "4/4 blocks (100 %)" in lines[-1]
+    quiet = LineProgress("sampling", "block")  # short work says nothing
+    quiet.update(1)
+    quiet.close()
+    assert capsys.readouterr().err == ""
