@@ -61,9 +61,12 @@ class PlantIn(StrictModel):
     @field_validator("name")
     @classmethod
     def _known(cls, v: str | None) -> str | None:
-        if v is not None and v not in _BENCH:
+        if v is None:
+            return v
+        name = {k.lower(): k for k in _BENCH}.get(v.strip().lower())  # "g5" is G5
+        if name is None:
             raise ValueError(f"unknown plant {short(v)}; choose one of {', '.join(_BENCH)}")
-        return v
+        return name
 
     @field_validator("K")
     @classmethod

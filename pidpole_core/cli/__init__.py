@@ -19,7 +19,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from . import convert, design, evaluate, identify, study
-from ._args import Parser, UsageError
+from ._args import Parser, UsageError, flag_names
 
 __all__ = ["UsageError", "build_parser", "main", "run"]
 
@@ -42,12 +42,16 @@ def build_parser() -> tuple[argparse.ArgumentParser, Any]:
 
 def run(parser: argparse.ArgumentParser, argv: Sequence[str] | None = None) -> int:
     """Parse ``argv`` and run the chosen command: its exit status, 2 for bad input."""
+    if not (sys.argv[1:] if argv is None else list(argv)):
+        # bare `pidpole`: the commands, one line each, rather than "COMMAND is required"
+        parser.print_help(sys.stderr)
+        return 2
     try:
         args = parser.parse_args(argv)
         status: int = args.func(args)
         return status
     except UsageError as exc:
-        print(f"pidpole: error: {exc}", file=sys.stderr)
+        print(f"pidpole: error: {flag_names(str(exc))}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("pidpole: interrupted", file=sys.stderr)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
 from collections.abc import Callable, Sequence
 from typing import Any, NoReturn
 
@@ -55,9 +56,10 @@ def plant_from_args(args: argparse.Namespace) -> SOPTD:
         if given:
             raise UsageError("give either --plant or --K/--L/--T/--zeta-ol, not both")
         bench = test_bench()
-        if args.plant not in bench:
+        name = {k.lower(): k for k in bench}.get(args.plant.strip().lower())  # g5 is G5
+        if name is None:
             raise UsageError(f"unknown plant {args.plant!r}; choose one of {', '.join(bench)}")
-        return bench[args.plant]
+        return bench[name]
     if len(given) != 4:
         missing = ", ".join(
             f"--{k if k != 'zeta' else 'zeta-ol'}" for k in explicit if k not in given
@@ -65,10 +67,54 @@ def plant_from_args(args: argparse.Namespace) -> SOPTD:
         raise UsageError(
             f"a plant needs --plant NAME or all of --K --L --T --zeta-ol (missing {missing})"
         )
+    if args.L is not None and not args.L > 0:  # one rule, one message, for L < 0 and L = 0
+        raise UsageError(
+            f"--L must be > 0 (dominant pole placement needs a dead time), got {args.L}"
+        )
     try:
         return SOPTD(**explicit)
     except ValueError as exc:
-        raise UsageError(f"invalid plant: {exc}") from None
+        raise UsageError(f"invalid plant: {flag_names(str(exc))}") from None
+
+
+def count(text: str) -> int:
+    """A whole number as users write it: ``100000``, ``100_000`` or ``1e5`` (argparse type).
+
+    >>> count("1e6"), count("2_000")
+    (1000000, 2000)
+    """
+    try:
+        return int(text.replace("_", ""))
+    except ValueError:
+        pass
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+    if not value.is_integer() or abs(value) > 2**53:
+        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}")
+    return int(value)
+
+
+#: the library's parameter names and the flags that set them
+_FLAGS = {
+    "samples": "--samples", "seed": "--seed", "pade_order": "--pade-order",
+    "stability_pade_order": "--stability-pade-order", "pole_types": "--pole-types",
+    "kp_from": "--kp-from", "formulas": "--formulas", "shards": "--shards",
+    "threads": "--threads", "robustness_plants": "--robustness-plants", "n_plants": "--plants",
+    "max_ms": "--max-ms", "min_pm": "--min-pm", "random_state": "--random-state",
+    "zeta": "--zeta-ol", "K": "--K", "T": "--T", "L": "--L",
+}  # fmt: skip
+
+
+def flag_names(message: str) -> str:
+    """A library message in the user's terms: a parameter it names at the start of a clause
+    (``pade_order must be >= 1``) becomes the flag (``--pade-order must be >= 1``)."""
+    return re.sub(
+        r"(^|[:;,(] )([A-Za-z_]+)(?= (?:must|should|is|are|needs|has)\b|: )",
+        lambda m: m.group(1) + _FLAGS.get(m.group(2), m.group(2)),
+        message,
+    )
 
 
 def _plant_from_model(path: str) -> SOPTD:
@@ -97,8 +143,8 @@ def add_sampling_arguments(
     g: argparse._ActionsContainer, samples_help: str, preset: str, preset_help: str
 ) -> None:
     """--samples, --seed, --preset and --pole-types, shared by design and study."""
-    g.add_argument("--samples", type=int, default=100_000, help=samples_help)
-    g.add_argument("--seed", type=int, default=0, help="random seed (0)")
+    g.add_argument("--samples", type=count, default=100_000, help=samples_help)
+    g.add_argument("--seed", type=count, default=0, help="random seed (0)")
     g.add_argument("--preset", choices=sorted(PRESETS), default=preset, help=preset_help)
     g.add_argument(
         "--pole-types",
@@ -138,7 +184,7 @@ def add_design_arguments(d: argparse.ArgumentParser) -> None:
         default="derived",
         help="derived (default) or the paper's printed closed forms",
     )
-    g.add_argument("--pade-order", type=int, default=3, help="design Padé order r (3)")
+    g.add_argument("--pade-order", type=count, default=3, help="design Padé order r (3)")
     g.add_argument(
         "--stability",
         choices=STABILITY_MODES,
@@ -147,23 +193,23 @@ def add_design_arguments(d: argparse.ArgumentParser) -> None:
     )
     g.add_argument(
         "--stability-pade-order",
-        type=int,
+        type=count,
         default=None,
         help="Padé order of the stability test (default: the design order)",
     )
     g.add_argument(
         "--shards",
-        type=int,
+        type=count,
         default=1,
         help="split sampling into N parts run in turn (the result does not change)",
     )
     g.add_argument(
         "--threads",
-        type=int,
+        type=count,
         default=1,
         help="sample N blocks side by side on N cores (1; the result does not change)",
     )
-    g.add_argument("--random-state", type=int, default=0, help="seed of the clustering (0)")
+    g.add_argument("--random-state", type=count, default=0, help="seed of the clustering (0)")
     g.add_argument(
         "--max-ms",
         type=float,

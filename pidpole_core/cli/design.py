@@ -16,6 +16,7 @@ from ._args import (
     add_gains_argument,
     add_output_arguments,
     add_plant_arguments,
+    count,
     design_options,
     gains_from_args,
     int_or_exact,
@@ -92,7 +93,7 @@ def add_commands(sub: Any) -> None:
     )
     pl.add_argument("--measure", default="Ms", help="contours: the measure to draw (Ms)")
     pl.add_argument("--d", type=float, default=0.5, help="contours: half-width (0.5)")
-    pl.add_argument("--grid", type=int, default=11, help="contours: points per axis (11)")
+    pl.add_argument("--grid", type=count, default=11, help="contours: points per axis (11)")
     pl.add_argument("--out", required=True, help="output file, .png or .svg")
     pl.add_argument("--no-progress", action="store_true", help="never show a progress bar")
     pl.set_defaults(func=cmd_plot)
@@ -163,6 +164,8 @@ def format_design(result: DesignResult) -> str:
                 else ""
             )
         )
+    if any(doc["robust"][pt] is None for pt in cfg.pole_types):
+        lines += ["", no_stable_hint(doc, bool(cfg.targets))]
     t = doc["timing"]
     lines += [
         "",
@@ -170,6 +173,21 @@ def format_design(result: DesignResult) -> str:
         f"reduction {t['reduction_cpu_s']:.3f} s)",
     ]
     return "\n".join(lines)
+
+
+def no_stable_hint(doc: dict[str, Any], targets: bool) -> str:
+    """What to try when a pole type kept no sample."""
+    box = doc["design_space"]
+    tries = []
+    if targets:
+        tries.append("looser --max-ms/--min-pm")
+    if any(lo > 0 for lo, _ in box.values()):  # the stated box: the paper's counts need 0s
+        tries.append("--preset published (lower bounds 0: the box the paper's counts follow)")
+    tries += [
+        f"more --samples (now {doc['samples']})",
+        "wider --m/--zeta-cl/--omega-cl ranges (a slower closed loop: smaller --omega-cl)",
+    ]
+    return "hint    no sample was kept for some pole type; try " + "; ".join(tries)
 
 
 def _targets(max_ms: float | None, min_pm: float | None) -> str:

@@ -12,6 +12,7 @@ from ._args import (
     add_gains_argument,
     add_output_arguments,
     add_plant_arguments,
+    count,
     gains_from_args,
     plant_from_args,
 )
@@ -26,7 +27,7 @@ def add_commands(sub: Any) -> None:
     )
     add_plant_arguments(m)
     add_gains_argument(m, required=True)
-    m.add_argument("--pade-order", type=int, default=3, help="Padé order of the measures (3)")
+    m.add_argument("--pade-order", type=count, default=3, help="Padé order of the measures (3)")
     f = m.add_mutually_exclusive_group()
     f.add_argument("--filter-n", type=float, metavar="N", help="derivative filter Tf = Td / N")
     f.add_argument("--filter-tf", type=float, metavar="TF", help="derivative filter Tf")
@@ -44,17 +45,17 @@ def add_commands(sub: Any) -> None:
     r = sub.add_parser(
         "robustness",
         help="maximum allowable plant perturbation of given gains",
-        description="Perturb L, T and zeta together by +-d (5 %% steps), "
+        description="Perturb L, T and zeta together by +-d (5 % steps), "
         "N seeded plants per level; optionally iso-performance grids.",
     )
     add_plant_arguments(r)
     add_gains_argument(r, required=True)
-    r.add_argument("--plants", type=int, default=1000, help="perturbed plants per level (1000)")
-    r.add_argument("--seed", type=int, default=0, help="seed of the perturbations (0)")
-    r.add_argument("--pade-order", type=int, default=3, help="Padé order of the test (3)")
+    r.add_argument("--plants", type=count, default=1000, help="perturbed plants per level (1000)")
+    r.add_argument("--seed", type=count, default=0, help="seed of the perturbations (0)")
+    r.add_argument("--pade-order", type=count, default=3, help="Padé order of the test (3)")
     r.add_argument("--iso", action="store_true", help="also compute iso-performance grids")
     r.add_argument("--d", type=float, default=0.5, help="iso grid half-width as a fraction (0.5)")
-    r.add_argument("--grid", type=int, default=11, help="iso grid points per axis (11)")
+    r.add_argument("--grid", type=count, default=11, help="iso grid points per axis (11)")
     r.add_argument(
         "--measure",
         dest="measure_iso",
@@ -92,11 +93,23 @@ def cmd_metrics(args: argparse.Namespace) -> int:
         f"Padé-{ev.pade_order} loop stable: {fmt(ev.stable)};  exact-delay loop stable: "
         f"{fmt(exact.get('stable'))}"
     )
-    print(f"  {'measure':<8} {'Padé-' + str(ev.pade_order):>12} {'exact':>12}")
+    print(f"  {'measure':<8} {'Padé-' + str(ev.pade_order):>12} {'exact':>12}  unit")
     for key in MEASURE_KEYS:
         value = exact.get(key, "")
-        print(f"  {key:<8} {fmt(ev[key]):>12} {fmt(value) if value != '' else '':>12}")
+        unit = MEASURE_UNITS.get(key, "")
+        print(f"  {key:<8} {fmt(ev[key]):>12} {fmt(value) if value != '' else '':>12}  {unit}")
     return 0
+
+
+#: what each measure is, and its unit, for the text output (t: the plant's time unit;
+#: y: its output's unit)
+MEASURE_UNITS = {
+    **{f"J2{x}": "H2 norm" for x in "dune"}, **{f"Jinf{x}": "H-inf norm" for x in "dune"},
+    "Gm": "ratio", "Pm": "degrees", "wgc": "rad / t", "Ms": "peak |S|", "Mt": "peak |T|",
+    "u_kick": "u per unit set-point step",
+    **{f"IAE_{x}": "y t" for x in ("sp", "ld")}, **{f"ISE_{x}": "y^2 t" for x in ("sp", "ld")},
+    **{f"ITAE_{x}": "y t^2" for x in ("sp", "ld")},
+}  # fmt: skip
 
 
 def cmd_robustness(args: argparse.Namespace) -> int:

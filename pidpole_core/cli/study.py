@@ -17,6 +17,7 @@ from ._args import (
     add_output_arguments,
     add_plant_arguments,
     add_sampling_arguments,
+    count,
     csv_list,
     plant_from_args,
 )
@@ -45,7 +46,7 @@ def add_commands(sub: Any) -> None:
     )
     st.add_argument(
         "--robustness-plants",
-        type=int,
+        type=count,
         default=1000,
         help="perturbed plants per level in the robustness scan (1000)",
     )
@@ -67,11 +68,21 @@ def add_commands(sub: Any) -> None:
         description="Gains from the tuning rules of a study: those of --study FILE (a "
         "'pidpole study --json' document), or fitted now on the test bench.",
     )
-    ru.add_argument("--pole-type", default="real", choices=POLE_TYPES, help="(real)")
+    ru.add_argument(
+        "--pole-type",
+        default="real",
+        choices=POLE_TYPES,
+        help="the pole type whose tuning rule gives the gains (real)",
+    )
     add_plant_arguments(ru)
     ru.add_argument("--study", metavar="FILE", help="study JSON document with tuning_rules")
-    ru.add_argument("--samples", type=int, default=100_000, help="samples per bench plant")
-    ru.add_argument("--seed", type=int, default=0, help="random seed (0)")
+    ru.add_argument(
+        "--samples",
+        type=count,
+        default=100_000,
+        help="samples per bench plant when the rules are fitted now (100000)",
+    )
+    ru.add_argument("--seed", type=count, default=0, help="random seed (0)")
     ru.add_argument(
         "--scaling",
         choices=SCALINGS,

@@ -117,19 +117,22 @@ def test_table_output_is_readable():
         (["design", "--plant", "G10"], "unknown plant"),
         (["design", "--K", "1", "--L", "1"], "missing"),
         (["design", "--K", "0", "--L", "1", "--T", "1", "--zeta-ol", "1"], "K must be non-zero"),
-        (["design", "--K", "1", "--L", "-1", "--T", "1", "--zeta-ol", "1"], "L must be >= 0"),
         (["design", "--plant", "G1", "--K", "1"], "not both"),
         (["design", "--plant", "G1", "--samples", "0"], "--samples"),
-        (["design", "--plant", "G1", "--samples", "ten"], "invalid int"),
+        (["design", "--plant", "G1", "--samples", "ten"], "not a whole number"),
         (["design", "--plant", "G1", "--m", "5", "1"], "inverted"),
         (["design", "--plant", "G1", "--omega-cl", "nan", "1"], "finite"),
-        (["design", "--plant", "G1", "--pole-types", "imaginary"], "pole_types"),
-        (["design", "--plant", "G1", "--kp-from", "s7"], "kp_from"),
+        (["design", "--plant", "G1", "--pole-types", "imaginary"], "--pole-types"),
+        (["design", "--plant", "G1", "--kp-from", "s7"], "--kp-from"),
+        (["design", "--plant", "G1", "--pade-order", "0"], "--pade-order must be >= 1"),
+        (["study", "--samples", "0"], "--samples must be >= 1"),
+        (["design", "--plant", "G1", "--samples", "12.5"], "not a whole number"),
+        (["design", "--K", "1", "--L", "-1", "--T", "1", "--zeta-ol", "1"], "--L must be > 0"),
+        (["design", "--K", "1", "--L", "0", "--T", "1", "--zeta-ol", "1"], "--L must be > 0"),
         (["design", "--plant", "G1", "--formulas", "printed", "--pade-order", "5"], "order 3"),
         (["design", "--plant", "G1", "--shards", "0"], "--shards"),
         (["design", "--plant", "G1", "--threads", "0"], "--threads"),
         (["frobnicate"], "invalid choice"),
-        ([], "required"),
     ],
 )
 def test_bad_input_exits_2_with_one_line(args, fragment):
@@ -488,7 +491,7 @@ def test_design_to_a_robustness_target():
     assert doc["max_ms"] == 1.6 and doc["robust"]["real"]["measures"]["exact"]["Ms"] <= 1.6
     text = run("design", "--plant", "G5", "--samples", "20000", "--max-ms", "1.6", "--min-pm", "45")
     assert text.returncode == 0 and "targets Ms <= 1.6, Pm >= 45 deg" in text.stdout
-    assert_usage_error(run("design", "--plant", "G5", "--max-ms", "0.5"), "max_ms")
+    assert_usage_error(run("design", "--plant", "G5", "--max-ms", "0.5"), "--max-ms")
 
 
 def test_metrics_with_a_derivative_filter():
@@ -567,3 +570,41 @@ def test_progress_is_plain_lines_when_stderr_is_not_a_terminal(capsys):
     quiet.update(1)
     quiet.close()
     assert capsys.readouterr().err == ""
+
+
+def test_new_users_inputs_are_taken_as_meant():
+    # issue 17: `--plant g5` and `--samples 1e4` are G5 and 10000
+    lower = json.loads(run("design", "--plant", "g5", "--samples", "1e4", "--json").stdout)
+    exact = json.loads(run("design", "--plant", "G5", "--samples", "10000", "--json").stdout)
+    for doc in (lower, exact):
+        doc.pop("timing")
+    assert lower == exact and lower["samples"] == 10000
+
+
+def test_bare_pidpole_lists_the_commands_one_line_each():
+    out = run()
+    assert out.returncode == 2
+    for command in ("design", "metrics", "robustness", "study", "identify", "convert", "serve",
+                    "worker", "migrate"):  # fmt: skip
+        assert any(line.split()[:1] == [command] for line in out.stderr.splitlines()), command
+
+
+def test_help_texts_are_complete():
+    assert "%%" not in run("robustness", "--help").stdout
+    rule = run("rule", "--help").stdout
+    assert "the pole type whose tuning rule" in rule and "(100000)" in rule
+    assert "Celery log level" in run("worker", "--help").stdout
+
+
+def test_a_design_without_stable_samples_says_what_to_try():
+    out = run("design", "--plant", "G3", "--samples", "1000")  # the stated box
+    assert out.returncode == 0
+    hint = [line for line in out.stdout.splitlines() if line.startswith("hint")]
+    assert hint and "--preset published" in hint[0] and "--samples" in hint[0]
+
+
+def test_metrics_text_output_has_units():
+    out = run("metrics", "--plant", "G5", "--gains", "0.6", "0.35", "0.3").stdout
+    rows = {line.split()[0]: line for line in out.splitlines()[4:] if line.strip()}
+    assert rows["Pm"].endswith("degrees") and rows["wgc"].endswith("rad / t")
+    assert rows["IAE_sp"].endswith("y t")

@@ -386,3 +386,11 @@ def test_a_frozen_broker_or_database_is_503_within_seconds(sqlite_url):
             assert time.perf_counter() - t0 < 15
     finally:
         hole.close()
+
+
+def test_bench_names_are_case_insensitive_over_http_too(sqlite_url):
+    with client_for(sqlite_url) as c:
+        r = c.post("/v1/evaluate", json={"plant": {"name": "g5"}, "gains": ONES})
+        assert r.status_code == 200
+        job = c.post("/v1/jobs", json={**SMALL, "plant": {"name": "g5"}})
+        assert job.status_code == 202 and job.json()["request"]["plant"]["name"] == "G5"
