@@ -104,7 +104,9 @@ def plot_responses(
         for j in range(2):
             axes[i, j].set_title(titles[i][j])
             axes[i, j].grid(alpha=0.3)
-        axes[1, i].set_xlabel("t")
+        axes[1, i].set_xlabel("time t")
+    axes[0, 0].set_ylabel("process output y")
+    axes[1, 0].set_ylabel("controller output u")
     if u_limits is not None:
         for ax in (axes[1, 0], axes[1, 1]):
             for limit in u_limits:
@@ -143,7 +145,12 @@ def plot_pole_zero(
     ax.axhline(0.0, color="k", lw=0.8)
     ax.set_xlabel("Re")
     ax.set_ylabel("Im")
-    ax.set_title("closed-loop poles (x) and zeros (o) by Padé order")
+    Kp, Ki, Kd = gains
+    ax.set_title(
+        f"{plant}, Kp {Kp:.4g} Ki {Ki:.4g} Kd {Kd:.4g}:\n"
+        "closed-loop poles (x) and zeros of T (o) by Padé order r",
+        fontsize="medium",
+    )
     ax.legend(ncol=2, fontsize="small")
     return fig
 
@@ -151,12 +158,14 @@ def plot_pole_zero(
 def plot_region(points: FloatArray, robust: Mapping[str, Any] | None, title: str = "") -> Figure:
     """Stable set of a design in (Kp, Ki, Kd): 3-D and the three 2-D projections, centroid
     (and any further modes) marked."""
+    from matplotlib.lines import Line2D
+
     fig = _figure(11, 8.5)
     pts = np.asarray(points)
     gains = pts[:, 3:6] if pts.shape[1] >= 6 else pts
     ax3 = fig.add_subplot(2, 2, 1, projection="3d")
     shown = gains if len(gains) <= 20000 else gains[:: len(gains) // 20000 + 1]
-    ax3.scatter(*shown.T, s=1, alpha=0.3)
+    ax3.scatter(*shown.T, s=1, alpha=0.3, label="stable samples")
     names = ("Kp", "Ki", "Kd")
     ax3.set_xlabel("Kp")
     ax3.set_ylabel("Ki")
@@ -168,6 +177,13 @@ def plot_region(points: FloatArray, robust: Mapping[str, Any] | None, title: str
             centres.append((mode["Kp"], mode["Ki"], mode["Kd"], f"mode {k}"))
         for x, y, z, label in centres:
             ax3.scatter([x], [y], [z], color="red", s=60, marker="*", label=label)
+    handles = [  # the 2-D panels share the 3-D panel's legend
+        Line2D([], [], ls="", marker=".", color="C0", label="stable samples"),
+        Line2D([], [], ls="", marker="*", color="red", ms=12, label="centroid (robust PID)"),
+    ]
+    if len(centres) > 1:
+        handles.append(Line2D([], [], ls="", marker="*", color="red", ms=8, label="further modes"))
+    fig.legend(handles=handles, loc="upper right", fontsize="small")
     for k, (a, b) in enumerate(((0, 1), (0, 2), (1, 2)), start=2):
         ax = fig.add_subplot(2, 2, k)
         ax.scatter(shown[:, a], shown[:, b], s=1, alpha=0.3)
@@ -192,19 +208,26 @@ def plot_contours(iso: Mapping[str, Any], measure: str = "Ms") -> Figure:
         if np.isfinite(finite).sum() >= 4:
             cs = ax.contourf(x, y, finite, levels=12)
             ax.contour(x, y, finite, levels=12, colors="k", linewidths=0.4)
-            fig.colorbar(cs, ax=ax)
+            fig.colorbar(cs, ax=ax, label=f"{measure} ({_MEASURE_WORDS.get(measure, 'value')})")
         unstable = ~np.asarray(pair["grids"]["stable"], dtype=bool)
         if unstable.any():
             X, Y = np.meshgrid(x, y)
             ax.scatter(X[unstable], Y[unstable], marker="x", color="red", s=12, label="unstable")
-            ax.legend(fontsize="small")
-        ax.plot([x[len(x) // 2]], [y[len(y) // 2]], "w*", ms=12)
+        ax.plot([x[len(x) // 2]], [y[len(y) // 2]], "w*", ms=12, mec="k", label="nominal plant")
+        ax.legend(fontsize="small", loc="upper right")
         ax.set_xlabel(pair["x"])
         ax.set_ylabel(pair["y"])
         ax.set_title(f"{measure} over ({key})")
     fig.suptitle(f"iso-performance, perturbation +-{100 * iso['d']:.0f} %")
     return fig
 
+
+#: what a measure is, for colour-bar labels
+_MEASURE_WORDS = {
+    "Ms": "peak sensitivity |S|", "Mt": "peak complementary sensitivity |T|",
+    "Gm": "gain margin, ratio", "Pm": "phase margin, degrees", "wgc": "rad per time unit",
+    **{f"J2{x}": "H2 norm" for x in "dune"}, **{f"Jinf{x}": "H-inf norm" for x in "dune"},
+}  # fmt: skip
 
 _PROJECTIONS = ((0, 1), (0, 2), (1, 2))
 _GAIN_NAMES = ("Kp", "Ki", "Kd")
@@ -247,7 +270,7 @@ def plot_distances(
     points: Mapping[str, FloatArray], robust: Mapping[str, Mapping[str, Any]], title: str
 ) -> Figure:
     """Histograms of the Euclidean distance of each stable gain triple to its centroid."""
-    fig = _figure(6, 4)
+    fig = _figure(6.5, 4)
     ax = fig.subplots()
     for key, pts in points.items():
         centre = robust.get(key)
@@ -258,6 +281,8 @@ def plot_distances(
         ax.hist(dist, bins=40, histtype="step", density=True, label=f"{key} (n = {len(dist)})")
     ax.set_xlabel("distance to the centroid in (Kp, Ki, Kd)")
     ax.set_ylabel("density")
+    if LAYOUT.get() is None:  # the report's fixed margins: room for the y label
+        fig.subplots_adjust(left=0.14)
     ax.legend(fontsize="small")
     ax.set_title(title)
     return fig
@@ -270,15 +295,17 @@ def plot_boxplots(
     labels = list(groups)
     ncols = 3
     nrows = -(-len(variables) // ncols)
-    fig = _figure(15, 3.6 * nrows)
+    fig = _figure(15, 4.4 * nrows)
     axes = np.atleast_2d(fig.subplots(nrows, ncols, squeeze=False)).ravel()
     for ax, var, col in zip(axes, variables, columns, strict=False):
         ax.boxplot([np.asarray(groups[k])[:, col] for k in labels], showfliers=False)
-        ax.set_xticks(range(1, len(labels) + 1), labels, rotation=90, fontsize=6)
+        ax.set_xticks(range(1, len(labels) + 1), labels, rotation=90, fontsize=9)
         ax.set_title(var)
         ax.grid(alpha=0.3, axis="y")
     for ax in axes[len(variables) :]:
         ax.set_visible(False)
+    if LAYOUT.get() is None:  # room for the rotated group names under every row
+        fig.subplots_adjust(bottom=0.2 / nrows + 0.05, hspace=0.9)
     fig.suptitle("stable points per group (plant/pole type), outliers not drawn")
     return fig
 
@@ -288,7 +315,7 @@ def plot_correlation(
 ) -> Figure:
     """Heat map of a correlation matrix with the coefficients written in."""
     R = np.array([[np.nan if v is None else v for v in row] for row in matrix], dtype=float)
-    fig = _figure(8, 7)
+    fig = _figure(11, 10)
     ax = fig.subplots()
     im = ax.imshow(R, vmin=-1, vmax=1, cmap="RdBu_r")
     ax.set_xticks(range(len(names)), names, rotation=90)
@@ -296,7 +323,8 @@ def plot_correlation(
     for i in range(len(names)):
         for j in range(len(names)):
             if np.isfinite(R[i, j]):
-                ax.text(j, i, f"{R[i, j]:.2f}", ha="center", va="center", fontsize=6)
+                ax.text(j, i, f"{R[i, j]:.2f}", ha="center", va="center", fontsize=8,
+                        color="white" if abs(R[i, j]) > 0.6 else "black")  # fmt: skip
     fig.colorbar(im, ax=ax)
     ax.set_title(title)
     return fig

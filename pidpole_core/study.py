@@ -34,6 +34,7 @@ from .pipeline import (
     design_config,
     sample_shard,
 )
+from .pipeline.kernel import resolve_kernel
 from .plant import SOPTD, test_bench
 from .robustness import DEFAULT_LEVELS, max_allowable_perturbation
 from .rules import CANDIDATES, SCALINGS, TuningRule, fit_tuning_rules
@@ -190,11 +191,11 @@ def _correlation(docs: Mapping[str, dict[str, Any]], pole_types: Sequence[str]) 
     return out
 
 
-def _ladder(top: int, start: int = 100) -> list[int]:
+def _ladder(top: int, start: int = 100, factor: int = 10) -> list[int]:
     sizes, n = [], start
     while n < top:
         sizes.append(n)
-        n *= 10
+        n *= factor
     return [*sizes, int(top)]
 
 
@@ -226,11 +227,15 @@ def _cost(
     first_name = config.plants[0][0]
     base = designs[first_name].config
     sizes = _ladder(config.samples)
+    # one kernel for the whole ladder (the one the largest size runs), loaded beforehand:
+    # the curve is the kernel's cost, not a first call's
+    kernel = resolve_kernel(base, blocks=n_blocks(sizes[-1]))
+    sample_shard(dataclasses.replace(base, samples=1000), 0, 1, kernel=kernel)
     sampling = []
     for n in sizes:
         cfg = dataclasses.replace(base, samples=n)
         t0 = time.perf_counter()
-        sample_shard(cfg, 0, n_blocks(n))
+        sample_shard(cfg, 0, n_blocks(n), kernel=kernel)
         sampling.append({"samples": n, "seconds": time.perf_counter() - t0})
     fractions: dict[str, dict[str, list[float]]] = {}
     for name, _ in config.plants:
@@ -243,10 +248,14 @@ def _cost(
     kmeans = []
     if groups:
         largest = max(groups.values(), key=len)[:, 3:6]
-        for n in _ladder(len(largest)):
-            t0 = time.perf_counter()
-            KMeans(n_clusters=1, n_init=10, random_state=random_state).fit(largest[:n])
-            kmeans.append({"points": int(n), "seconds": time.perf_counter() - t0})
+        KMeans(n_clusters=1, n_init=10, random_state=random_state).fit(largest[:50])  # warm
+        for n in _ladder(len(largest), start=50, factor=3):
+            times = []
+            for _ in range(3):  # the median of three: a single fit of few points is noise
+                t0 = time.perf_counter()
+                KMeans(n_clusters=1, n_init=10, random_state=random_state).fit(largest[:n])
+                times.append(time.perf_counter() - t0)
+            kmeans.append({"points": int(n), "seconds": float(np.median(times))})
     return {
         "plant": first_name,
         "sampling": sampling,

@@ -256,7 +256,8 @@ def cmd_plot(args: argparse.Namespace) -> int:
     else:
         gains = gains_from_args(args)
         if args.kind == "responses":
-            controllers = {"PID": gains}
+            label = f"PID (Kp {gains[0]:.4g}, Ki {gains[1]:.4g}, Kd {gains[2]:.4g})"
+            controllers = {label: gains}
             if args.baselines:
                 controllers.update(baseline_gains(plant))
             model = int_or_exact("--response-model", args.response_model)
