@@ -15,6 +15,7 @@ from fastapi_offline import FastAPIOffline
 from sqlalchemy import exc as sa_exc
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.routing import Match
+from starlette.staticfiles import StaticFiles
 
 from pidpole_core import __version__
 from services.dispatch import Dispatcher
@@ -24,7 +25,7 @@ from services.recovery import Sweeper
 from services.settings import Settings, get_settings
 
 from .limits import HttpDetails, RequestLimits
-from .routes import convert, evaluate, health, identify, jobs, plants, rules, studies
+from .routes import convert, evaluate, health, identify, jobs, plants, rules, studies, ui
 
 log = logging.getLogger(__name__)
 
@@ -183,7 +184,8 @@ def create_app(settings: Settings | None = None, *, migrate: bool | None = None)
             headers={"Retry-After": "5"},
         )
 
-    routers = (jobs, studies, plants, evaluate, identify, convert, rules, health)
+    routers = (jobs, studies, plants, evaluate, identify, convert, rules, health, ui)
     for router in (r.router for r in routers):
         app.include_router(router)
+    app.mount("/ui/static", StaticFiles(directory=ui.STATIC), name="ui-static")
     return app

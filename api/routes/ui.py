@@ -1,0 +1,28 @@
+"""The browser page: ``/`` (plant, design, the jobs list) and ``/ui/jobs/{id}`` (a job's
+progress and result), plain HTML, CSS and one ES module served from the package. The page
+only calls this server's ``/v1`` API, so it works with no internet."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from fastapi import APIRouter, HTTPException, status
+from fastapi.responses import FileResponse
+
+STATIC = Path(__file__).resolve().parents[1] / "static"
+
+router = APIRouter(include_in_schema=False)
+
+
+@router.get("/")
+async def start_page() -> FileResponse:
+    return FileResponse(STATIC / "index.html", media_type="text/html")
+
+
+@router.get("/ui/jobs/{job_id}")
+async def job_page(job_id: str) -> FileResponse:
+    # the page reads the job through the API (with the caller's key): an id that cannot exist
+    # is a 404 here already
+    if len(job_id) != 32 or any(c not in "0123456789abcdef" for c in job_id):
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"no job {job_id[:40]!r}")
+    return FileResponse(STATIC / "index.html", media_type="text/html")

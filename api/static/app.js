@@ -1,0 +1,342 @@
+// pidpole's page: the HTTP API of this server, nothing else (no CDN, no build step).
+
+const $ = (id) => document.getElementById(id);
+const KEY = "pidpole.api-key";
+
+function fmt(x, digits = 4) {
+  if (x === null || x === undefined) return "–";
+  if (typeof x === "boolean") return x ? "yes" : "no";
+  if (!Number.isFinite(x)) return String(x);
+  return Number(x).toPrecision(digits).replace(/\.?0+(e|$)/, "$1");
+}
+
+function el(tag, attrs = {}, ...children) {
+  const node = document.createElement(tag);
+  for (const [k, v] of Object.entries(attrs)) node.setAttribute(k, v);
+  for (const c of children) node.append(c instanceof Node ? c : document.createTextNode(String(c)));
+  return node;
+}
+
+// every answer that is not 2xx becomes an Error whose message a person can read
+class ApiError extends Error {
+  constructor(status, message, fields) {
+    super(message);
+    this.status = status;
+    this.fields = fields; // [[loc, msg], ...] for a 422
+  }
+}
+
+async function api(path, options = {}) {
+  const headers = { ...(options.headers || {}) };
+  const key = localStorage.getItem(KEY);
+  if (key) headers.Authorization = `Bearer ${key}`;
+  let response;
+  try {
+    response = await fetch(path, { ...options, headers });
+  } catch (err) {
+    throw new ApiError(0, "the service does not answer; is it running?");
+  }
+  const text = await response.text();
+  let body = null;
+  try { body = text ? JSON.parse(text) : null; } catch { body = text; }
+  if (response.ok) return body;
+  const detail = body && body.detail !== undefined ? body.detail : text;
+  const retry = response.headers.get("Retry-After");
+  const again = retry ? ` (try again in ${retry} s)` : "";
+  if (response.status === 401) {
+    throw new ApiError(401, "this service needs an API key: enter it under “API key” above");
+  }
+  if (Array.isArray(detail)) {
+    const fields = detail.map((d) => [d.loc || [], d.msg || String(d)]);
+    const message = fields.map(([loc, msg]) => `${loc.filter((p) => p !== "body").join(".") || "request"}: ${msg}`).join("\n");
+    throw new ApiError(response.status, message, fields);
+  }
+  throw new ApiError(response.status, `${detail}${again}`);
+}
+
+function show(id, err) {
+  $(id).textContent = err ? (err.message || String(err)) : "";
+}
+
+// --- the start page -----------------------------------------------------------------------
+
+let bench = {};
+
+async function loadPlants() {
+  const plants = await api("/v1/plants");
+  for (const p of plants) {
+    bench[p.name] = p;
+    $("bench").append(el("option", { value: p.name }, `${p.name}: ${p.label}`));
+  }
+}
+
+function pickBench() {
+  const p = bench[$("bench").value];
+  for (const k of ["K", "L", "T", "zeta"]) $(k).value = p ? p[k] : "";
+}
+
+function plantOfForm() {
+  const name = $("bench").value;
+  const values = Object.fromEntries(["K", "L", "T", "zeta"].map((k) => [k, $(k).value.trim()]));
+  const p = bench[name];
+  if (p && ["K", "L", "T", "zeta"].every((k) => Number(values[k]) === p[k])) return { name };
+  const plant = {};
+  for (const [k, v] of Object.entries(values)) plant[k] = v === "" ? null : Number(v);
+  return plant;
+}
+
+function checked(name) {
+  return [...document.querySelectorAll(`input[name=${name}]:checked`)].map((c) => c.value);
+}
+
+async function submitDesign(event) {
+  event.preventDefault();
+  show("plant-error"); show("design-error");
+  const body = {
+    plant: plantOfForm(),
+    samples: Number($("samples").value),
+    seed: Number($("seed").value),
+    preset: $("preset").value,
+    pole_types: checked("pole"),
+    kp_from: checked("kp"),
+  };
+  if ($("max_ms").value.trim() !== "") body.max_ms = Number($("max_ms").value);
+  $("submit").disabled = true;
+  try {
+    const job = await api("/v1/jobs", {
+      method: "POST",
+      headers: { "Content-Type": "application/json" },
+      body: JSON.stringify(body),
+    });
+    location.assign(`/ui/jobs/${job.id}`);
+  } catch (err) {
+    // the message goes beside what it concerns: the plant, or the design's options
+    const plantFields = (err.fields || []).filter(([loc]) => loc.includes("plant"));
+    if (plantFields.length) show("plant-error", { message: plantFields.map(([l, m]) => `${l.slice(2).join(".") || "plant"}: ${m}`).join("\n") });
+    const other = (err.fields || []).filter(([loc]) => !loc.includes("plant"));
+    if (!err.fields || other.length) show("design-error", err.fields ? { message: other.map(([l, m]) => `${l.filter((p) => p !== "body").join(".")}: ${m}`).join("\n") } : err);
+  } finally {
+    $("submit").disabled = false;
+  }
+}
+
+function parseCsv(text, cols) {
+  const rows = text.trim().split(/\r?\n/).map((r) => r.split(",").map((c) => c.trim()));
+  const head = rows.shift() || [];
+  const idx = cols.map((c) => head.indexOf(c));
+  return idx.some((i) => i < 0) ? null : idx.map((i) => rows.map((r) => Number(r[i])));
+}
+
+// the fitted model's response to the logged input: K e^{-Ls}/(s^2 + 2 zeta/T s + 1/T^2)
+function simulate(plant, offsets, t, u) {
+  const { K, L, T, zeta } = plant;
+  const y = new Array(t.length).fill(offsets.y0);
+  let x1 = 0, x2 = 0; // deviation output and its derivative
+  const inputAt = (time) => {
+    let k = 0;
+    while (k + 1 < t.length && t[k + 1] <= time) k++;
+    return time < t[0] ? offsets.u0 : u[k];
+  };
+  for (let k = 1; k < t.length; k++) {
+    const n = 20, h = (t[k] - t[k - 1]) / n;
+    for (let j = 0; j < n; j++) {
+      const du = inputAt(t[k - 1] + j * h - L) - offsets.u0;
+      const a = K * du - (2 * zeta / T) * x2 - x1 / (T * T);
+      x2 += h * a;
+      x1 += h * x2;
+    }
+    y[k] = offsets.y0 + x1;
+  }
+  return y;
+}
+
+function linePlot(title, xs, series, xlabel, ylabel) {
+  const W = 640, H = 260, m = { l: 55, r: 10, t: 24, b: 36 };
+  const all = series.flatMap((s) => s.y.filter(Number.isFinite));
+  const [x0, x1] = [Math.min(...xs), Math.max(...xs)];
+  let [y0, y1] = [Math.min(...all), Math.max(...all)];
+  if (y0 === y1) { y0 -= 1; y1 += 1; }
+  const sx = (x) => m.l + ((x - x0) / (x1 - x0 || 1)) * (W - m.l - m.r);
+  const sy = (y) => H - m.b - ((y - y0) / (y1 - y0)) * (H - m.t - m.b);
+  const svg = svgEl("svg", { viewBox: `0 0 ${W} ${H}`, role: "img", "aria-label": title });
+  svg.append(svgEl("text", { x: W / 2, y: 16, "text-anchor": "middle", "font-size": 13 }, title));
+  axes(svg, W, H, m, x0, x1, y0, y1, xlabel, ylabel);
+  series.forEach((s, i) => {
+    const d = xs.map((x, k) => `${k ? "L" : "M"}${sx(x).toFixed(1)},${sy(s.y[k]).toFixed(1)}`).join("");
+    svg.append(svgEl("path", { d, fill: "none", stroke: s.color, "stroke-width": 1.6 }));
+    svg.append(svgEl("text", { x: W - m.r - 4, y: m.t + 14 + 15 * i, "text-anchor": "end", fill: s.color, "font-size": 12 }, s.label));
+  });
+  return svg;
+}
+
+async function identifyCsv() {
+  show("identify-error");
+  $("identify-result").replaceChildren();
+  const text = $("csv").value;
+  const cols = [$("col-t").value, $("col-u").value, $("col-y").value];
+  const q = new URLSearchParams({ time: cols[0], input: cols[1], output: cols[2] });
+  try {
+    const doc = await api(`/v1/identify?${q}`, { method: "POST", headers: { "Content-Type": "text/csv" }, body: text });
+    const p = doc.plant, se = doc.stderr;
+    $("bench").value = "";
+    for (const k of ["K", "L", "T", "zeta"]) $(k).value = p[k];
+    const rows = ["K", "L", "T", "zeta", "dc_gain"].map((k) =>
+      el("tr", {}, el("td", {}, k), el("td", {}, fmt(k === "dc_gain" ? doc.dc_gain : p[k])), el("td", {}, `± ${fmt(se[k], 2)}`)));
+    const table = el("table", {}, el("thead", {}, el("tr", {}, el("th", {}, "parameter"), el("th", {}, "value"), el("th", {}, "std. error"))), el("tbody", {}, ...rows));
+    $("identify-result").append(
+      el("p", {}, `fitted ${doc.structure} model, NRMSE ${fmt(doc.fit.nrmse, 3)} %, R² ${fmt(doc.fit.r2, 4)} (${doc.n} samples); the plant fields above are filled in`),
+      table);
+    const data = parseCsv(text, cols);
+    if (data) {
+      const [t, u, y] = data;
+      const fit = simulate(p, doc.offsets, t, u);
+      $("identify-result").append(linePlot("step test: data and fitted model", t,
+        [{ y, label: "data", color: "#5b6475" }, { y: fit, label: "fitted model", color: "#d1242f" }], "time", "output"));
+    }
+  } catch (err) {
+    show("identify-error", err);
+  }
+}
+
+async function loadLists() {
+  try {
+    const jobs = await api("/v1/jobs?limit=20&standalone=true");
+    const body = $("jobs").tBodies[0];
+    body.replaceChildren(...jobs.items.map((j) => el("tr", {},
+      el("td", {}, el("a", { href: `/ui/jobs/${j.id}` }, j.id.slice(0, 8))),
+      el("td", {}, j.request.plant.name || `K ${fmt(j.request.plant.K)}, L ${fmt(j.request.plant.L)}`),
+      el("td", {}, j.request.samples), el("td", {}, j.status),
+      el("td", {}, `${j.progress.done}/${j.progress.total}`),
+      el("td", {}, new Date(j.created_at).toLocaleString()))));
+    const studies = await api("/v1/studies?limit=20");
+    $("studies").tBodies[0].replaceChildren(...studies.items.map((s) => el("tr", {},
+      el("td", {}, s.id.slice(0, 8)), el("td", {}, s.status), el("td", {}, `${s.progress.done}/${s.progress.total}`),
+      el("td", {}, s.status === "succeeded" && s.request.report !== false ? el("a", { href: `/v1/studies/${s.id}/report` }, "report") : "–"))));
+  } catch (err) {
+    show("jobs-error", err);
+  }
+}
+
+// --- a job's page -------------------------------------------------------------------------
+
+function svgEl(tag, attrs = {}, text) {
+  const node = document.createElementNS("http://www.w3.org/2000/svg", tag);
+  for (const [k, v] of Object.entries(attrs)) node.setAttribute(k, v);
+  if (text !== undefined) node.textContent = text;
+  return node;
+}
+
+function axes(svg, W, H, m, x0, x1, y0, y1, xlabel, ylabel) {
+  svg.append(svgEl("rect", { x: m.l, y: m.t, width: W - m.l - m.r, height: H - m.t - m.b, fill: "none", stroke: "#c3c9d5" }));
+  svg.append(svgEl("text", { x: (W + m.l) / 2, y: H - 6, "text-anchor": "middle", "font-size": 12 }, xlabel));
+  svg.append(svgEl("text", { x: 12, y: H / 2, transform: `rotate(-90 12 ${H / 2})`, "text-anchor": "middle", "font-size": 12 }, ylabel));
+  for (const [v, x] of [[x0, m.l], [x1, W - m.r]]) svg.append(svgEl("text", { x, y: H - m.b + 14, "text-anchor": "middle", "font-size": 10 }, fmt(v, 3)));
+  for (const [v, y] of [[y0, H - m.b], [y1, m.t + 8]]) svg.append(svgEl("text", { x: m.l - 4, y, "text-anchor": "end", "font-size": 10 }, fmt(v, 3)));
+}
+
+function scatter(points, a, b, names, centre) {
+  const W = 320, H = 280, m = { l: 48, r: 8, t: 10, b: 34 };
+  const xs = points.map((p) => p[a]), ys = points.map((p) => p[b]);
+  const [x0, x1, y0, y1] = [Math.min(...xs), Math.max(...xs), Math.min(...ys), Math.max(...ys)];
+  const sx = (x) => m.l + ((x - x0) / (x1 - x0 || 1)) * (W - m.l - m.r);
+  const sy = (y) => H - m.b - ((y - y0) / (y1 - y0 || 1)) * (H - m.t - m.b);
+  const svg = svgEl("svg", { viewBox: `0 0 ${W} ${H}`, role: "img", "aria-label": `stable gains, ${names[b]} against ${names[a]}` });
+  axes(svg, W, H, m, x0, x1, y0, y1, names[a], names[b]);
+  const dots = svgEl("g", { fill: "#1f6feb", "fill-opacity": 0.35 });
+  for (let k = 0; k < xs.length; k++) dots.append(svgEl("circle", { cx: sx(xs[k]).toFixed(1), cy: sy(ys[k]).toFixed(1), r: 1.4 }));
+  svg.append(dots);
+  if (centre) {
+    svg.append(svgEl("text", { x: sx(centre[a]), y: sy(centre[b]) + 5, "text-anchor": "middle", "font-size": 16, fill: "#d1242f" }, "★"));
+  }
+  return svg;
+}
+
+async function drawRegion(jobId, doc) {
+  const pt = $("region-pole").value;
+  const robust = doc.robust[pt];
+  $("region").replaceChildren();
+  if (!robust) { $("region").append(el("p", {}, `no stable sample for ${pt} poles`)); return; }
+  const page = await api(`/v1/jobs/${jobId}/points?pole_type=${pt}&limit=3000`);
+  const names = page.columns;
+  const centre = [null, null, null, robust.Kp, robust.Ki, robust.Kd];
+  for (const [a, b] of [[3, 4], [3, 5], [4, 5]]) $("region").append(scatter(page.items, a, b, names, centre));
+  $("region").append(el("p", {}, `${page.items.length} of ${page.total} stable samples; ★ the robust controller (centroid)`));
+}
+
+function renderResult(jobId, doc) {
+  $("job-result").hidden = false;
+  $("link-json").href = `/v1/jobs/${jobId}/result`;
+  $("link-csv").href = `/v1/jobs/${jobId}/points?format=csv&limit=100000`;
+  const body = $("robust").tBodies[0];
+  body.replaceChildren(...doc.pole_types.map((pt) => {
+    const r = doc.robust[pt];
+    if (!r) return el("tr", {}, el("td", {}, pt), el("td", { colspan: 12 }, "no stabilising sample: try the published box, more samples or wider ranges"));
+    const m = r.measures || {}, ex = m.exact || {}, st = r.standard || {};
+    return el("tr", {}, el("td", {}, pt), el("td", {}, doc.selected[pt]),
+      ...[r.Kp, r.Ki, r.Kd, st.Kc, st.Ti, st.Td].map((v) => el("td", {}, fmt(v))),
+      el("td", {}, r.n_stable), el("td", {}, fmt(ex.Ms ?? m.Ms, 3)), el("td", {}, fmt(ex.Pm ?? m.Pm, 3)),
+      el("td", {}, fmt(ex.Gm ?? m.Gm, 3)), el("td", {}, fmt(ex.stable)));
+  }));
+  const counts = $("counts");
+  counts.tHead.replaceChildren(el("tr", {}, el("th", {}, "pole type"), ...doc.kp_from.map((k) => el("th", {}, k))));
+  counts.tBodies[0].replaceChildren(...doc.pole_types.map((pt) =>
+    el("tr", {}, el("td", {}, pt), ...doc.kp_from.map((k) => el("td", {}, doc.counts[pt][k])))));
+  $("region-pole").replaceChildren(...doc.pole_types.map((pt) => el("option", { value: pt }, pt)));
+  $("region-pole").value = doc.pole_types.includes("real") ? "real" : doc.pole_types[0];
+  $("region-pole").onchange = () => drawRegion(jobId, doc).catch((err) => show("job-error", err));
+  return drawRegion(jobId, doc);
+}
+
+async function followJob(jobId) {
+  $("job").hidden = false;
+  $("job-title").textContent = `Job ${jobId.slice(0, 8)}`;
+  $("cancel").onclick = async () => {
+    try { await api(`/v1/jobs/${jobId}`, { method: "DELETE" }); } catch (err) { show("job-error", err); }
+  };
+  for (;;) {
+    let job;
+    try {
+      job = await api(`/v1/jobs/${jobId}`);
+    } catch (err) {
+      show("job-error", err);
+      return;
+    }
+    const plant = job.request.plant;
+    $("job-title").textContent = `Job ${jobId.slice(0, 8)}: ${plant.name || "plant"}, ${job.request.samples} samples`;
+    $("job-status").textContent = `${job.status}: ${job.progress.done} of ${job.progress.total} shards sampled`;
+    $("job-progress").max = job.progress.total;
+    $("job-progress").value = job.progress.done;
+    if (["succeeded", "failed", "cancelled"].includes(job.status)) {
+      $("cancel").hidden = true;
+      if (job.status === "succeeded") {
+        try { await renderResult(jobId, await api(`/v1/jobs/${jobId}/result`)); } catch (err) { show("job-error", err); }
+      } else {
+        show("job-error", { message: job.error ? `the job ${job.status}: ${job.error}` : `the job was ${job.status}` });
+      }
+      document.body.dataset.state = job.status; // tests wait for this
+      return;
+    }
+    await new Promise((r) => setTimeout(r, 500));
+  }
+}
+
+// --- start --------------------------------------------------------------------------------
+
+$("api-key").value = localStorage.getItem(KEY) || "";
+$("api-key").addEventListener("change", () => {
+  localStorage.setItem(KEY, $("api-key").value.trim());
+  location.reload();
+});
+const jobMatch = location.pathname.match(/^\/ui\/jobs\/([0-9a-f]{32})$/);
+if (jobMatch) {
+  followJob(jobMatch[1]);
+} else {
+  $("start").hidden = false;
+  $("bench").addEventListener("change", pickBench);
+  $("design-form").addEventListener("submit", submitDesign);
+  $("identify").addEventListener("click", identifyCsv);
+  loadPlants()
+    .then(() => { $("bench").value = "G5"; pickBench(); document.body.dataset.state = "ready"; })
+    .catch((err) => show("plant-error", err));
+  loadLists();
+}

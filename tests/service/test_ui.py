@@ -1,0 +1,220 @@
+"""The browser page in a real browser: Debian's headless Chromium driven by Selenium through
+Debian's chromedriver, against a live server (issue 16). Every page is kept as a screenshot in
+``.artifacts/ui/`` (or ``$PIDPOLE_TEST_ARTIFACTS``), and no request leaves 127.0.0.1."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+import httpx
+import pytest
+
+from api.main import create_app
+from services.settings import Settings
+from tests.helpers import require
+
+from .helpers import serve_live
+
+ROOT = Path(__file__).resolve().parents[2]
+ARTIFACTS = Path(os.environ.get("PIDPOLE_TEST_ARTIFACTS", ROOT / ".artifacts")) / "ui"
+CHROMIUM, DRIVER = shutil.which("chromium"), shutil.which("chromedriver")
+
+
+def _browser(width: int = 1280, height: int = 1000):
+    require(
+        CHROMIUM is not None and DRIVER is not None,
+        "chromium and chromedriver are needed (scripts/setup-browser installs them)",
+    )
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+
+    options = webdriver.ChromeOptions()
+    options.binary_location = CHROMIUM or ""
+    for flag in (
+        "--headless=new", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+        "--disable-background-networking", "--disable-component-update", "--disable-sync",
+        "--disable-dev-shm-usage", f"--user-data-dir={tempfile.mkdtemp(prefix='pidpole-ui-')}",
+        # any host but the loopback fails to resolve: nothing can leave this machine
+        "--host-resolver-rules=MAP * ~NOTFOUND , EXCLUDE 127.0.0.1",
+        f"--window-size={width},{height}",
+    ):  # fmt: skip
+        options.add_argument(flag)
+    return webdriver.Chrome(service=Service(DRIVER or ""), options=options)
+
+
+@pytest.fixture
+def live(sqlite_url):
+    settings = Settings(database_url=sqlite_url, broker_url="", shard_samples=65536)
+    server, thread, base = serve_live(create_app(settings, migrate=True))
+    try:
+        yield base
+    finally:
+        server.should_exit = True
+        thread.join(20)
+
+
+@pytest.fixture
+def browser():
+    driver = _browser()
+    try:
+        yield driver
+    finally:
+        driver.quit()
+
+
+def shot(driver, name: str) -> Path:
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    path = ARTIFACTS / f"{name}.png"
+    driver.save_screenshot(str(path))
+    print(f"screenshot: {path}")
+    return path
+
+
+def wait_for(driver, predicate, timeout: float = 60.0):
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(0.1)
+    raise AssertionError(f"timed out; the page's state is {state(driver)}")
+
+
+def state(driver) -> str | None:
+    return driver.execute_script("return document.body.dataset.state || null")
+
+
+def start_page(driver, base: str) -> None:
+    driver.get(base + "/")
+    wait_for(driver, lambda: state(driver) == "ready")
+
+
+def type_into(driver, field: str, value: str) -> None:
+    from selenium.webdriver.common.by import By
+
+    box = driver.find_element(By.ID, field)
+    box.clear()
+    box.send_keys(value)
+
+
+def only_loopback(driver, base: str) -> None:
+    urls = driver.execute_script(
+        "return [location.href, ...performance.getEntriesByType('resource').map(e => e.name)]"
+    )
+    assert urls and all(u.startswith(base) for u in urls), urls
+
+
+def test_the_start_page_lists_the_bench_plants(live, browser):
+    from selenium.webdriver.common.by import By
+
+    browser.get(live + "/")
+    wait_for(browser, lambda: state(browser) == "ready")
+    options = [
+        o.get_attribute("value") for o in browser.find_elements(By.CSS_SELECTOR, "#bench option")
+    ]
+    plants = [p["name"] for p in httpx.get(live + "/v1/plants").json()]
+    assert options[1:] == plants
+    assert browser.find_element(By.ID, "K").get_attribute("value") == "1"  # G5 chosen
+    shot(browser, "start")
+    only_loopback(browser, live)
+
+
+def test_a_job_submitted_through_the_form_shows_the_apis_robust_gains(live, browser):
+    from selenium.webdriver.common.by import By
+
+    start_page(browser, live)
+    type_into(browser, "samples", "30000")
+    browser.find_element(By.ID, "submit").click()
+    wait_for(browser, lambda: "/ui/jobs/" in browser.current_url)
+    wait_for(browser, lambda: state(browser) == "succeeded", timeout=120)
+    job_id = browser.current_url.rsplit("/", 1)[1]
+    result = httpx.get(f"{live}/v1/jobs/{job_id}/result").json()
+    rows = browser.find_elements(By.CSS_SELECTOR, "#robust tbody tr")
+    assert len(rows) == len(result["pole_types"])
+    for row in rows:
+        cells = [c.text for c in row.find_elements(By.TAG_NAME, "td")]
+        robust = result["robust"][cells[0]]
+        assert cells[1] == result["selected"][cells[0]]
+        for cell, key in zip(cells[2:5], ("Kp", "Ki", "Kd"), strict=True):
+            assert float(cell) == pytest.approx(robust[key], rel=5e-4), (key, cell)
+        assert int(cells[8]) == robust["n_stable"]
+    # the stable region: three projections of the API's points
+    wait_for(browser, lambda: len(browser.find_elements(By.CSS_SELECTOR, "#region svg")) == 3)
+    dots = browser.find_elements(By.CSS_SELECTOR, "#region svg:first-child circle")
+    page = httpx.get(f"{live}/v1/jobs/{job_id}/points", params={"pole_type": "real",
+                                                               "limit": 3000}).json()  # fmt: skip
+    assert len(dots) == len(page["items"])
+    shot(browser, "job-result")
+    only_loopback(browser, live)
+    browser.get(f"{live}/ui/jobs/{job_id}")  # the address is shareable: a reload shows it again
+    wait_for(browser, lambda: state(browser) == "succeeded")
+
+
+def test_a_bad_input_shows_the_apis_message_beside_the_field(live, browser):
+    from selenium.webdriver.common.by import By
+
+    start_page(browser, live)
+    type_into(browser, "samples", "0")
+    browser.find_element(By.ID, "submit").click()
+    error = wait_for(browser, lambda: browser.find_element(By.ID, "design-error").text)
+    api = httpx.post(live + "/v1/jobs", json={"plant": {"name": "G5"}, "samples": 0}).json()
+    assert api["detail"][0]["msg"] in error and "samples" in error
+    browser.find_element(By.ID, "bench").send_keys("(enter parameters)")
+    for field, value in (("K", "1"), ("L", "-1"), ("T", "1"), ("zeta", "1"), ("samples", "1000")):
+        type_into(browser, field, value)
+    browser.find_element(By.ID, "submit").click()
+    plant_error = wait_for(browser, lambda: browser.find_element(By.ID, "plant-error").text)
+    assert "L" in plant_error and "greater than or equal" in plant_error
+    assert "/ui/jobs/" not in browser.current_url
+    shot(browser, "bad-input")
+
+
+def test_a_step_test_pasted_as_csv_is_identified(live, browser):
+    from selenium.webdriver.common.by import By
+
+    csv = (ROOT / "docs" / "examples" / "steptest.csv").read_text()
+    start_page(browser, live)
+    browser.find_element(By.CSS_SELECTOR, "#identify-box summary").click()
+    browser.execute_script("document.getElementById('csv').value = arguments[0]", csv)
+    for field, value in (("col-t", "time_s"), ("col-u", "CV"), ("col-y", "PV")):
+        type_into(browser, field, value)
+    browser.find_element(By.ID, "identify").click()
+    wait_for(browser, lambda: browser.find_elements(By.CSS_SELECTOR, "#identify-result svg"))
+    api = httpx.post(
+        live + "/v1/identify",
+        params={"time": "time_s", "input": "CV", "output": "PV"},
+        content=csv,
+        headers={"content-type": "text/csv"},
+    ).json()
+    for key in ("K", "L", "T", "zeta"):
+        shown = float(browser.find_element(By.ID, key).get_attribute("value"))
+        assert shown == pytest.approx(api["plant"][key], rel=1e-12)
+    shot(browser, "identified")
+
+
+def test_with_api_keys_the_page_asks_for_one_and_sends_it(sqlite_url):
+    from selenium.webdriver.common.by import By
+    from selenium.webdriver.common.keys import Keys
+
+    settings = Settings(database_url=sqlite_url, broker_url="", api_keys="ui-key")
+    server, thread, base = serve_live(create_app(settings, migrate=True))
+    driver = _browser(390, 844)  # a phone's width
+    try:
+        driver.get(base + "/")
+        error = wait_for(driver, lambda: driver.find_element(By.ID, "plant-error").text)
+        assert "needs an API key" in error
+        shot(driver, "needs-key-phone")
+        driver.find_element(By.CSS_SELECTOR, "#key-box summary").click()
+        key = driver.find_element(By.ID, "api-key")
+        key.send_keys("ui-key", Keys.TAB)  # change: stored, the page reloads with it
+        wait_for(driver, lambda: state(driver) == "ready")
+        assert driver.find_element(By.ID, "plant-error").text == ""
+        shot(driver, "start-phone")
+    finally:
+        driver.quit()
+        server.should_exit = True
+        thread.join(20)
