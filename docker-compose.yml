@@ -49,6 +49,7 @@ services:
   api:
     build: .
     command: ["pidpole", "serve", "--host", "0.0.0.0", "--port", "8000"]
+    restart: unless-stopped
     environment: *pidpole-env
     ports:
       - "8000:8000"
@@ -66,6 +67,7 @@ services:
   worker-sampling:
     build: .
     command: ["pidpole", "worker", "--queues", "sampling", "--concurrency", "2"]
+    restart: unless-stopped
     environment: *pidpole-env
     depends_on:
       migrate:
@@ -77,6 +79,7 @@ services:
   worker-reduce:
     build: .
     command: ["pidpole", "worker", "--queues", "reduce", "--concurrency", "1"]
+    restart: unless-stopped
     environment: *pidpole-env
     depends_on:
       migrate:

@@ -80,20 +80,49 @@ def _cmd_worker(args: argparse.Namespace) -> int:
     queues = [q.strip() for q in args.queues.split(",") if q.strip()]
     if not queues or any(q not in names for q in queues):
         raise UsageError("--queues must name sampling and/or reduce")
-    from workers.celery_app import app
+    celery = [
+        sys.executable, "-m", "celery", "-A", "workers.celery_app", "worker",
+        f"--concurrency={args.concurrency}", "--pool=prefork",
+        f"--queues={','.join(names[q] for q in queues)}", f"--loglevel={args.loglevel}",
+        "--without-gossip", "--without-mingle",
+    ]  # fmt: skip
+    return supervise(celery)
 
-    app.worker_main(
-        [
-            "worker",
-            f"--concurrency={args.concurrency}",
-            "--pool=prefork",
-            f"--queues={','.join(names[q] for q in queues)}",
-            f"--loglevel={args.loglevel}",
-            "--without-gossip",
-            "--without-mingle",
-        ]
-    )
-    return 0
+
+def supervise(command: list[str], pause: float = 1.0) -> int:
+    """Run ``command`` (the Celery worker) and start it again whenever it dies on its own:
+    kombu can end a worker with an "unrecoverable error" when the broker drops the connection
+    while it restores messages (seen with a Redis restart). SIGTERM and SIGINT go to the worker,
+    which shuts down warmly, and then this returns its status."""
+    import signal
+    import subprocess
+    import time
+
+    stopping = False
+    child: subprocess.Popen[bytes] | None = None
+
+    def forward(signum: int, _frame: object) -> None:
+        nonlocal stopping
+        stopping = True
+        if child is not None and child.poll() is None:
+            child.send_signal(signum)
+
+    previous = {s: signal.signal(s, forward) for s in (signal.SIGTERM, signal.SIGINT)}
+    try:
+        while True:
+            child = subprocess.Popen(command)
+            status = child.wait()
+            if stopping or status == 0:
+                return status
+            print(
+                f"pidpole: the worker exited with status {status}; starting it again",
+                file=sys.stderr,
+                flush=True,
+            )
+            time.sleep(pause)
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
 
 
 def _cmd_migrate(_args: argparse.Namespace) -> int:

@@ -140,3 +140,22 @@ def test_broker_down_at_a_study_submit_fails_the_study_and_its_jobs(sqlite_url):
         for job_id in study["jobs"].values():
             job = c.get(f"/v1/jobs/{job_id}").json()
             assert job["status"] == "failed" and "broker unavailable" in job["error"]
+
+
+def test_a_worker_that_dies_on_its_own_is_started_again(tmp_path, capsys):
+    # kombu can end a worker with an "unrecoverable error" when Redis drops the connection
+    # while it restores messages; `pidpole worker` starts it again
+    import sys
+
+    from services.cli import supervise
+
+    marker = tmp_path / "ran"
+    script = (
+        "import pathlib, sys\n"
+        f"p = pathlib.Path({str(marker)!r})\n"
+        "first = not p.exists()\n"
+        "p.write_text('x')\n"
+        "sys.exit(3 if first else 0)\n"
+    )
+    assert supervise([sys.executable, "-c", script], pause=0.01) == 0
+    assert "exited with status 3; starting it again" in capsys.readouterr().err
