@@ -12,6 +12,7 @@ from fastapi.responses import PlainTextResponse
 from sqlalchemy.orm import Session
 
 from pidpole_core.pipeline import POINT_COLUMNS
+from pidpole_core.serialize import jsonable
 from services.jobs import cancel_job
 from services.models import Job
 from services.queries import owned_by, page, public_status, status_filter
@@ -180,6 +181,51 @@ def get_points(
         limit=limit,
         offset=offset,
     )
+
+
+@router.get(
+    "/{job_id}/responses",
+    dependencies=[ComputeSlot],
+    response_model=dict[str, Any],
+    responses={
+        404: {"description": "no such job or pole type"},
+        409: {"description": "the job has not succeeded (yet)"},
+        **BUSY_RESPONSES,
+    },
+)
+def get_responses(
+    job_id: str,
+    session: SessionDep,
+    owner: OwnerDep,
+    pole_type: PoleType = "real",
+    points: Annotated[int, Query(ge=10, le=5000)] = 400,
+) -> dict[str, Any]:
+    """Set-point and load-disturbance step responses (true delay) of the job's robust
+    controller of ``pole_type`` beside the SIMC, AMIGO and IMC tunings of the same plant, on
+    one time grid of ``points`` samples (what ``pidpole plot responses --baselines`` draws)."""
+    from pidpole_core import SOPTD
+    from pidpole_core.baselines import baseline_gains
+    from pidpole_core.responses import default_horizon, responses
+
+    doc = require_succeeded(_own_job(session, job_id, owner), "job").document
+    robust = doc["robust"].get(pole_type)
+    if robust is None:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"the job has no {pole_type} controller")
+    plant = SOPTD.from_dict(doc["plant"])
+    gains = (robust["Kp"], robust["Ki"], robust["Kd"])
+    controllers = {f"robust ({pole_type})": gains, **baseline_gains(plant)}
+    horizon = default_horizon(plant, gains)
+    out: dict[str, Any] = {"t_end": horizon, "controllers": {}}
+    for name, g in controllers.items():
+        r = responses(plant, g, t_end=horizon)
+        pick = np.linspace(0, len(r.t) - 1, min(points, len(r.t))).round().astype(int)
+        out["t"] = r.t[pick].tolist()
+        out["controllers"][name] = {
+            "gains": list(g),
+            **{k: getattr(r, k)[pick].tolist() for k in
+               ("setpoint_y", "setpoint_u", "disturbance_y", "disturbance_u")},
+        }  # fmt: skip
+    return jsonable(out)
 
 
 @router.delete("/{job_id}", response_model=JobOut, responses={404: {"description": "no job"}})

@@ -263,6 +263,20 @@ async function drawRegion(jobId, doc) {
   $("region").append(el("p", {}, `${page.items.length} of ${page.total} stable samples; ★ the robust controller (centroid)`));
 }
 
+const COLORS = ["#1f6feb", "#d1242f", "#1a7f37", "#9a6700", "#8250df"];
+
+async function drawResponses(jobId, doc) {
+  const pt = $("region-pole").value;
+  $("responses").replaceChildren();
+  if (!doc.robust[pt]) return;
+  const r = await api(`/v1/jobs/${jobId}/responses?pole_type=${pt}`);
+  const names = Object.keys(r.controllers);
+  const series = (key) => names.map((n, i) => ({ y: r.controllers[n][key], label: n, color: COLORS[i % COLORS.length] }));
+  $("responses").append(
+    linePlot("set-point step: process output", r.t, series("setpoint_y"), "time", "y"),
+    linePlot("load step at the input: process output", r.t, series("disturbance_y"), "time", "y"));
+}
+
 function renderResult(jobId, doc) {
   $("job-result").hidden = false;
   $("link-json").href = `/v1/jobs/${jobId}/result`;
@@ -283,8 +297,11 @@ function renderResult(jobId, doc) {
     el("tr", {}, el("td", {}, pt), ...doc.kp_from.map((k) => el("td", {}, doc.counts[pt][k])))));
   $("region-pole").replaceChildren(...doc.pole_types.map((pt) => el("option", { value: pt }, pt)));
   $("region-pole").value = doc.pole_types.includes("real") ? "real" : doc.pole_types[0];
-  $("region-pole").onchange = () => drawRegion(jobId, doc).catch((err) => show("job-error", err));
-  return drawRegion(jobId, doc);
+  $("region-pole").onchange = () => {
+    drawRegion(jobId, doc).catch((err) => show("job-error", err));
+    drawResponses(jobId, doc).catch((err) => show("job-error", err));
+  };
+  return Promise.all([drawRegion(jobId, doc), drawResponses(jobId, doc)]);
 }
 
 async function followJob(jobId) {

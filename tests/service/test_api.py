@@ -8,6 +8,7 @@ import sys
 import time
 from datetime import datetime
 
+import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 
@@ -437,3 +438,26 @@ def test_fit_rules_route_equals_the_library(sqlite_url):
         assert few.status_code == 422 and "too few plants" in few.json()["detail"][0]["msg"]
         bad = c.post("/v1/rules/fit", json={"designs": designs, "scaling": "T"})
         assert bad.status_code == 422 and bad.json()["detail"][0]["loc"] == ["body", "scaling"]
+
+
+def test_responses_route_gives_the_librarys_responses_beside_the_baselines(sqlite_url):
+    from pidpole_core.baselines import baseline_gains
+    from pidpole_core.responses import default_horizon, responses
+
+    with client_for(sqlite_url) as c:
+        jid = c.post("/v1/jobs", json=SMALL).json()["id"]
+        wait(c, jid)
+        doc = c.get(f"/v1/jobs/{jid}/result").json()
+        r = c.get(f"/v1/jobs/{jid}/responses", params={"pole_type": "real", "points": 50}).json()
+        assert c.get(f"/v1/jobs/{jid}/responses", params={"points": 1}).status_code == 422
+    plant = test_bench()["G5"]
+    robust = doc["robust"]["real"]
+    gains = (robust["Kp"], robust["Ki"], robust["Kd"])
+    assert list(r["controllers"]) == ["robust (real)", *baseline_gains(plant)]
+    horizon = default_horizon(plant, gains)
+    lib = responses(plant, gains, t_end=horizon)
+    pick = [round(i) for i in np.linspace(0, len(lib.t) - 1, 50)]
+    assert r["t"] == [float(lib.t[i]) for i in pick]
+    assert r["controllers"]["robust (real)"]["setpoint_y"] == [
+        float(lib.setpoint_y[i]) for i in pick
+    ]

@@ -148,6 +148,16 @@ def test_a_job_submitted_through_the_form_shows_the_apis_robust_gains(live, brow
     page = httpx.get(f"{live}/v1/jobs/{job_id}/points", params={"pole_type": "real",
                                                                "limit": 3000}).json()  # fmt: skip
     assert len(dots) == len(page["items"])
+    # the responses: the robust controller beside SIMC, AMIGO and IMC, set point and load
+    plots = wait_for(browser, lambda: browser.find_elements(By.CSS_SELECTOR, "#responses svg"))
+    assert len(plots) == 2
+    for svg in plots:
+        assert len(svg.find_elements(By.TAG_NAME, "path")) == 4
+        labels = [t.text for t in svg.find_elements(By.TAG_NAME, "text")]
+        assert {"robust (real)", "SIMC", "AMIGO", "IMC"} <= set(labels)
+    browser.execute_script("document.getElementById('responses').scrollIntoView()")
+    shot(browser, "job-responses")
+    browser.execute_script("window.scrollTo(0, 0)")
     shot(browser, "job-result")
     only_loopback(browser, live)
     browser.get(f"{live}/ui/jobs/{job_id}")  # the address is shareable: a reload shows it again
