@@ -54,6 +54,30 @@ async function api(path, options = {}) {
   throw new ApiError(response.status, `${detail}${again}`);
 }
 
+// a plain link cannot send the API key: with a key, links to the API fetch with it and hand
+// the browser the answer (a download for CSV, a new tab otherwise)
+async function openWithKey(event) {
+  const link = event.currentTarget;
+  if (!localStorage.getItem(KEY)) return; // no key: the plain link works
+  event.preventDefault();
+  const headers = { Authorization: `Bearer ${localStorage.getItem(KEY)}` };
+  const response = await fetch(link.href, { headers });
+  const url = URL.createObjectURL(await response.blob());
+  if (link.dataset.download) {
+    const a = el("a", { href: url, download: link.dataset.download });
+    document.body.append(a);
+    a.click();
+    a.remove();
+  } else {
+    window.open(url, "_blank");
+  }
+}
+
+function keyedLink(link) {
+  link.addEventListener("click", (e) => openWithKey(e).catch((err) => show("job-error", err)));
+  return link;
+}
+
 function show(id, err) {
   $(id).textContent = err ? (err.message || String(err)) : "";
 }
@@ -211,7 +235,7 @@ async function loadLists() {
     const studies = await api("/v1/studies?limit=20");
     $("studies").tBodies[0].replaceChildren(...studies.items.map((s) => el("tr", {},
       el("td", {}, s.id.slice(0, 8)), el("td", {}, s.status), el("td", {}, `${s.progress.done}/${s.progress.total}`),
-      el("td", {}, s.status === "succeeded" && s.request.report !== false ? el("a", { href: `/v1/studies/${s.id}/report` }, "report") : "–"))));
+      el("td", {}, s.status === "succeeded" && s.request.report !== false ? keyedLink(el("a", { href: `/v1/studies/${s.id}/report` }, "report")) : "–"))));
   } catch (err) {
     show("jobs-error", err);
   }
@@ -281,6 +305,9 @@ function renderResult(jobId, doc) {
   $("job-result").hidden = false;
   $("link-json").href = `/v1/jobs/${jobId}/result`;
   $("link-csv").href = `/v1/jobs/${jobId}/points?format=csv&limit=100000`;
+  $("link-csv").dataset.download = `pidpole-${jobId.slice(0, 8)}-points.csv`;
+  keyedLink($("link-json"));
+  keyedLink($("link-csv"));
   const body = $("robust").tBodies[0];
   body.replaceChildren(...doc.pole_types.map((pt) => {
     const r = doc.robust[pt];

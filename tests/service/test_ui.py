@@ -224,6 +224,15 @@ def test_with_api_keys_the_page_asks_for_one_and_sends_it(sqlite_url):
         wait_for(driver, lambda: state(driver) == "ready")
         assert driver.find_element(By.ID, "plant-error").text == ""
         shot(driver, "start-phone")
+        type_into(driver, "samples", "3000")
+        driver.find_element(By.ID, "submit").click()
+        wait_for(driver, lambda: state(driver) == "succeeded", timeout=120)
+        shot(driver, "job-result-phone")
+        # the result's link carries the key (a plain link could not): it opens the document
+        driver.find_element(By.ID, "link-json").click()
+        wait_for(driver, lambda: len(driver.window_handles) == 2)
+        driver.switch_to.window(driver.window_handles[1])
+        assert '"counts"' in wait_for(driver, lambda: driver.find_element(By.TAG_NAME, "body").text)
     finally:
         driver.quit()
         server.should_exit = True
