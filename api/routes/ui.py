@@ -1,6 +1,7 @@
-"""The browser page: ``/`` (plant, design, the jobs list) and ``/ui/jobs/{id}`` (a job's
-progress and result), plain HTML, CSS and one ES module served from the package. The page
-only calls this server's ``/v1`` API, so it works with no internet."""
+"""The browser page: ``/`` (plant, design, the jobs and studies), ``/ui/jobs/{id}`` (a job's
+progress and result) and ``/ui/studies/{id}`` (a study's designs and report), plain HTML, CSS
+and one ES module served from the package. The page only calls this server's ``/v1`` API, so
+it works with no internet."""
 
 from __future__ import annotations
 
@@ -19,10 +20,19 @@ async def start_page() -> FileResponse:
     return FileResponse(STATIC / "index.html", media_type="text/html")
 
 
+def _page_of(noun: str, row_id: str) -> FileResponse:
+    # the page reads the job or study through the API (with the caller's key): an id that
+    # cannot exist is a 404 here already
+    if len(row_id) != 32 or any(c not in "0123456789abcdef" for c in row_id):
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"no {noun} {row_id[:40]!r}")
+    return FileResponse(STATIC / "index.html", media_type="text/html")
+
+
 @router.get("/ui/jobs/{job_id}")
 async def job_page(job_id: str) -> FileResponse:
-    # the page reads the job through the API (with the caller's key): an id that cannot exist
-    # is a 404 here already
-    if len(job_id) != 32 or any(c not in "0123456789abcdef" for c in job_id):
-        raise HTTPException(status.HTTP_404_NOT_FOUND, f"no job {job_id[:40]!r}")
-    return FileResponse(STATIC / "index.html", media_type="text/html")
+    return _page_of("job", job_id)
+
+
+@router.get("/ui/studies/{study_id}")
+async def study_page(study_id: str) -> FileResponse:
+    return _page_of("study", study_id)

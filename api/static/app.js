@@ -234,7 +234,7 @@ async function loadLists() {
       el("td", {}, new Date(j.created_at).toLocaleString()))));
     const studies = await api("/v1/studies?limit=20");
     $("studies").tBodies[0].replaceChildren(...studies.items.map((s) => el("tr", {},
-      el("td", {}, s.id.slice(0, 8)), el("td", {}, s.status), el("td", {}, `${s.progress.done}/${s.progress.total}`),
+      el("td", {}, el("a", { href: `/ui/studies/${s.id}` }, s.id.slice(0, 8))), el("td", {}, s.status), el("td", {}, `${s.progress.done}/${s.progress.total}`),
       el("td", {}, s.status === "succeeded" && s.request.report !== false ? keyedLink(el("a", { href: `/v1/studies/${s.id}/report` }, "report")) : "–"))));
   } catch (err) {
     show("jobs-error", err);
@@ -364,6 +364,43 @@ async function followJob(jobId) {
   }
 }
 
+// --- a study's page -----------------------------------------------------------------------
+
+async function followStudy(studyId) {
+  $("study").hidden = false;
+  $("study-title").textContent = `Study ${studyId.slice(0, 8)}`;
+  for (;;) {
+    let study;
+    try {
+      study = await api(`/v1/studies/${studyId}`);
+    } catch (err) {
+      show("study-error", err);
+      return;
+    }
+    $("study-status").textContent = `${study.status}: ${study.progress.done} of ${study.progress.total} designs finished`;
+    $("study-progress").max = study.progress.total;
+    $("study-progress").value = study.progress.done;
+    const rows = await Promise.all(Object.entries(study.jobs).map(async ([plant, jobId]) => {
+      const job = await api(`/v1/jobs/${jobId}`);
+      return el("tr", {}, el("td", {}, plant), el("td", {}, el("a", { href: `/ui/jobs/${jobId}` }, jobId.slice(0, 8))),
+        el("td", {}, job.status), el("td", {}, `${job.progress.done}/${job.progress.total}`));
+    }));
+    $("study-jobs").tBodies[0].replaceChildren(...rows);
+    if (["succeeded", "failed", "cancelled"].includes(study.status)) {
+      if (study.status === "succeeded") {
+        const links = [keyedLink(el("a", { href: `/v1/studies/${studyId}/result` }, "result (JSON)"))];
+        if (study.request.report !== false) links.push(" · ", keyedLink(el("a", { href: `/v1/studies/${studyId}/report`, id: "study-report" }, "HTML report")));
+        $("study-links").replaceChildren(...links);
+      } else {
+        show("study-error", { message: study.error ? `the study ${study.status}: ${study.error}` : `the study was ${study.status}` });
+      }
+      document.body.dataset.state = study.status;
+      return;
+    }
+    await new Promise((r) => setTimeout(r, 800));
+  }
+}
+
 // --- start --------------------------------------------------------------------------------
 
 $("api-key").value = localStorage.getItem(KEY) || "";
@@ -372,8 +409,11 @@ $("api-key").addEventListener("change", () => {
   location.reload();
 });
 const jobMatch = location.pathname.match(/^\/ui\/jobs\/([0-9a-f]{32})$/);
+const studyMatch = location.pathname.match(/^\/ui\/studies\/([0-9a-f]{32})$/);
 if (jobMatch) {
   followJob(jobMatch[1]);
+} else if (studyMatch) {
+  followStudy(studyMatch[1]);
 } else {
   $("start").hidden = false;
   $("bench").addEventListener("change", pickBench);

@@ -237,3 +237,27 @@ def test_with_api_keys_the_page_asks_for_one_and_sends_it(sqlite_url):
         driver.quit()
         server.should_exit = True
         thread.join(20)
+
+
+def test_a_studys_page_lists_its_designs_and_links_its_report(live, browser):
+    from selenium.webdriver.common.by import By
+
+    body = {"plants": [{"name": "G2"}, {"name": "G5"}], "samples": 2000,
+            "robustness_plants": 10, "cost": False}  # fmt: skip
+    study = httpx.post(live + "/v1/studies", json=body).json()
+    start_page(browser, live)
+    link = wait_for(browser, lambda: browser.find_elements(By.CSS_SELECTOR, "#studies a"))
+    link[0].click()
+    wait_for(browser, lambda: state(browser) == "succeeded", timeout=120)
+    assert browser.current_url.endswith(f"/ui/studies/{study['id']}")
+    rows = browser.find_elements(By.CSS_SELECTOR, "#study-jobs tbody tr")
+    assert [r.find_elements(By.TAG_NAME, "td")[0].text for r in rows] == ["G2", "G5"]
+    links = [
+        a.get_attribute("href") for a in browser.find_elements(By.CSS_SELECTOR, "#study-jobs a")
+    ]
+    assert links == [f"{live}/ui/jobs/{study['jobs'][p]}" for p in ("G2", "G5")]
+    report = browser.find_element(By.ID, "study-report").get_attribute("href")
+    assert report == f"{live}/v1/studies/{study['id']}/report"
+    assert httpx.get(report).status_code == 200
+    shot(browser, "study")
+    only_loopback(browser, live)
