@@ -1,6 +1,6 @@
 """Shared test configuration: hypothesis profiles (seeded; more examples under CI=true)."""
 
-from hypothesis import HealthCheck, settings
+from hypothesis import HealthCheck, settings, strategies
 
 from tests.helpers import in_ci
 
@@ -20,3 +20,9 @@ settings.register_profile(
     suppress_health_check=[HealthCheck.too_slow],
 )
 settings.load_profile("ci" if in_ci() else "dev")
+
+# hypothesis imports its random-strategy module on first use, and that import parses source
+# (ast.parse). CPython 3.11.7 can fail such a parse deep inside a long call stack with
+# "SystemError: AST constructor recursion depth mismatch" (seen once in the schemathesis
+# contract test): resolve the strategy here, at a shallow depth, once per session.
+strategies.randoms(use_true_random=True).validate()
