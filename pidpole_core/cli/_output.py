@@ -73,6 +73,17 @@ def progress_bar(args: argparse.Namespace, desc: str, unit: str) -> Any:
     return tqdm(total=None, unit=unit, file=sys.stderr, leave=False, desc=desc)
 
 
+def advance(bar: Any) -> Callable[[int, int], None]:
+    """A library ``progress(done, total)`` callback that moves ``bar`` (None: does nothing)."""
+
+    def progress(done: int, total: int) -> None:
+        if bar is not None:
+            bar.total = total
+            bar.update(done - bar.n)
+
+    return progress
+
+
 def step_bar(args: argparse.Namespace, total: int, desc: str) -> tuple[Any, Callable[[str], None]]:
     """A bar of ``total`` named steps and the callback that advances it."""
     bar = progress_bar(args, desc, "step")

@@ -22,7 +22,7 @@ from ._args import (
     int_or_exact,
     plant_from_args,
 )
-from ._output import print_json, progress_bar
+from ._output import advance, print_json, progress_bar
 
 
 def add_commands(sub: Any) -> None:
@@ -105,14 +105,8 @@ def run_design(args: argparse.Namespace, plant: SOPTD) -> DesignResult:
 
     options = design_options(args)
     bar = progress_bar(args, "sampling", "block")
-
-    def progress(done: int, total: int) -> None:
-        if bar is not None:
-            bar.total = total
-            bar.update(done - bar.n)
-
     try:
-        return design(plant, args.samples, args.seed, progress=progress, **options)
+        return design(plant, args.samples, args.seed, progress=advance(bar), **options)
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     finally:

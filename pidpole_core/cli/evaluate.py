@@ -16,7 +16,7 @@ from ._args import (
     gains_from_args,
     plant_from_args,
 )
-from ._output import fmt, print_json, progress_bar
+from ._output import advance, fmt, print_json, progress_bar
 
 
 def add_commands(sub: Any) -> None:
@@ -131,14 +131,8 @@ def cmd_robustness(args: argparse.Namespace) -> int:
         raise UsageError(str(exc)) from None
     if args.iso:
         bar = progress_bar(args, "iso-performance grids", "point")
-
-        def progress(done: int, total: int) -> None:
-            if bar is not None:
-                bar.total = total
-                bar.update(done - bar.n)
-
         try:
-            doc["iso"] = iso_performance(plant, gains, d=args.d, n=args.grid, progress=progress)
+            doc["iso"] = iso_performance(plant, gains, d=args.d, n=args.grid, progress=advance(bar))
         finally:
             if bar is not None:
                 bar.close()
