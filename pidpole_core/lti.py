@@ -6,7 +6,9 @@ because they feed ``scipy.signal`` directly; the public names say so.
 
 from __future__ import annotations
 
+import functools
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -14,7 +16,7 @@ from numpy.typing import ArrayLike
 from scipy import linalg
 from scipy.optimize import minimize_scalar
 
-__all__ = ["SS", "h2_norm", "hinf_norm", "impulse_on_grid", "realise"]
+__all__ = ["SS", "h2_norm", "hinf_norm", "impulse_on_grid", "impulses_on_grid", "realise"]
 
 
 @dataclass(frozen=True)
@@ -30,16 +32,24 @@ class SS:
     def order(self) -> int:
         return int(self.A.shape[0])
 
-    def freqresp(self, omega: np.ndarray) -> np.ndarray:
+    @functools.cached_property
+    def _modal(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """``(poles, residues)`` of a diagonalisable ``A``, else None: decomposed once, so
+        every later frequency or time costs O(n)."""
+        lam, V = np.linalg.eig(self.A)
+        if np.linalg.cond(V) >= 1e8:
+            return None
+        left = self.C @ V
+        right = np.linalg.solve(V, self.B)[:, 0]
+        return lam, left[0] * right
+
+    def freqresp(self, omega: ArrayLike) -> np.ndarray:
         omega = np.atleast_1d(np.asarray(omega, dtype=float))
         if self.order == 0:
             return np.full(omega.shape, self.D, dtype=complex)
-        # eigen-decomposition once, then O(n) per frequency; falls back to solves if defective
-        lam, V = np.linalg.eig(self.A)
-        if np.linalg.cond(V) < 1e8:
-            left = self.C @ V
-            right = np.linalg.solve(V, self.B)[:, 0]
-            w = left[0] * right
+        modal = self._modal
+        if modal is not None:
+            lam, w = modal
             poles = 1j * omega[:, None] - lam[None, :]
             out: np.ndarray = self.D + (w[None, :] / poles).sum(axis=1)
             return out
@@ -50,6 +60,18 @@ class SS:
                 for w in omega
             ]
         )
+
+    def impulse_at(self, t: float, derivative: int = 0) -> float:
+        """``C A^j e^{At} B`` (the ``j = derivative``-th time derivative of the impulse
+        response) at one time: a modal sum when ``A`` is diagonalisable, else expm."""
+        if self.order == 0:
+            return 0.0
+        modal = self._modal
+        if modal is not None:
+            lam, w = modal
+            return float(np.sum(w * lam**derivative * np.exp(lam * t)).real)
+        Aj = np.linalg.matrix_power(self.A, derivative)
+        return float((self.C @ Aj @ linalg.expm(self.A * t) @ self.B)[0, 0])
 
 
 def _trim(p: ArrayLike) -> np.ndarray:
@@ -143,7 +165,9 @@ def hinf_norm(sys: SS, rtol: float = 1e-9) -> tuple[float, float]:
         if m[k] <= glb:
             break
         glb, w_peak = float(m[k]), float(mids[k])
-    if math.isfinite(w_peak) and w_peak > 0:
+    if math.isfinite(w_peak) and w_peak > 0 and sys._modal is not None:
+        glb, w_peak = _polish_peak(sys, glb, w_peak)
+    elif math.isfinite(w_peak) and w_peak > 0:
         res = minimize_scalar(
             lambda lw: -abs(sys.freqresp(np.exp(lw))[0]),
             bracket=(math.log(w_peak) - 1e-3, math.log(w_peak) + 1e-3),
@@ -154,26 +178,82 @@ def hinf_norm(sys: SS, rtol: float = 1e-9) -> tuple[float, float]:
     return glb, w_peak
 
 
+def _polish_peak(sys: SS, peak: float, w: float) -> tuple[float, float]:
+    """Newton steps on ``d|H(jw)|^2/dw = 0`` from the peak ``(peak, w)`` the Hamiltonian
+    test certified, inside ``w e^{+-1e-3}``; the attained value is kept only if larger."""
+    assert sys._modal is not None
+    lam, res = sys._modal
+    lo, hi = w * math.exp(-1e-3), w * math.exp(1e-3)
+    x = w
+    for _ in range(8):
+        p = 1.0 / (1j * x - lam)
+        H = sys.D + np.sum(res * p)
+        H1 = -1j * np.sum(res * p * p)
+        H2 = -2.0 * np.sum(res * p * p * p)
+        d1 = 2.0 * (np.conj(H) * H1).real
+        d2 = 2.0 * (abs(H1) ** 2 + (np.conj(H) * H2).real)
+        if not (d2 < 0 and math.isfinite(d1 / d2)):
+            break  # not at a maximum's side: keep the certified value
+        x_new = min(max(x - d1 / d2, lo), hi)
+        if abs(x_new - x) <= 1e-15 * x:
+            break
+        x = x_new
+    value = float(abs(sys.freqresp(np.array([x]))[0]))
+    return (value, x) if value > peak else (peak, w)
+
+
 def impulse_on_grid(sys: SS, t_end: float, steps: int) -> tuple[np.ndarray, np.ndarray]:
     """Impulse response ``C e^{At} B`` (feedthrough excluded) on ``steps + 1`` uniform times.
 
-    Exact at the grid points: blocks of states are propagated by powers of ``expm(A dt)``.
+    Exact at the grid points: the states are propagated by powers of ``expm(A dt)``.
+    """
+    t, out = impulses_on_grid([sys], t_end, steps)
+    return t, out[0]
+
+
+def impulses_on_grid(
+    systems: Sequence[SS], t_end: float, steps: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`impulse_on_grid` of several systems, rows of the result in their order.
+
+    Systems with the same ``A`` and ``B`` (realisations over one denominator) share the
+    propagation. ``y_k = C phi^k B`` with ``phi = expm(A dt)`` is computed as
+    ``(C phi^(64 j)) (phi^i B)`` for ``k = 64 j + i``: both factors by repeated doubling, the
+    products in one matrix multiplication.
     """
     t = np.linspace(0.0, t_end, steps + 1)
-    n = sys.order
-    if n == 0:
-        return t, np.zeros_like(t)
-    dt = t_end / steps
-    phi = linalg.expm(sys.A * dt)
-    block = 64
-    X = np.empty((n, block))
-    X[:, 0] = sys.B[:, 0]
-    for k in range(1, block):
-        X[:, k] = phi @ X[:, k - 1]
-    jump = np.linalg.matrix_power(phi, block)
-    out = np.empty(steps + 1)
-    for start in range(0, steps + 1, block):
-        stop = min(start + block, steps + 1)
-        out[start:stop] = (sys.C @ X[:, : stop - start])[0]
-        X = jump @ X
+    out = np.zeros((len(systems), steps + 1))
+    done: list[int] = []
+    for i, sys in enumerate(systems):
+        if i in done or sys.order == 0:
+            continue
+        group = [
+            j
+            for j in range(i, len(systems))
+            if j not in done
+            and systems[j].order == sys.order
+            and np.array_equal(systems[j].A, sys.A)
+            and np.array_equal(systems[j].B, sys.B)
+        ]
+        done += group
+        C = np.vstack([systems[j].C for j in group])
+        out[group] = _propagated(sys.A, sys.B, C, t_end / steps, steps + 1)
     return t, out
+
+
+_BLOCK = 64
+
+
+def _propagated(A: np.ndarray, B: np.ndarray, C: np.ndarray, dt: float, count: int) -> np.ndarray:
+    phi = linalg.expm(A * dt)
+    X, power = B, phi  # columns phi^i B, i < _BLOCK
+    while X.shape[1] < _BLOCK:
+        X = np.hstack([X, power @ X])
+        power = power @ power
+    rows = -(-count // _BLOCK)
+    R, jump = C[:, None, :], power  # R[:, j] = C phi^(_BLOCK j)
+    while R.shape[1] < rows:
+        R = np.concatenate([R, R @ jump], axis=1)
+        jump = jump @ jump
+    y: np.ndarray = (R[:, :rows] @ X).reshape(C.shape[0], -1)  # (outputs, rows * _BLOCK)
+    return y[:, :count]

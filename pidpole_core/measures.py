@@ -12,18 +12,17 @@ roots over all crossovers, time-domain measures from exact state propagation on 
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy import linalg
 from scipy.integrate import simpson
-from scipy.optimize import minimize_scalar
 
 from .delay import exact_margins
-from .lti import SS, h2_norm, hinf_norm, impulse_on_grid, realise
+from .lti import SS, h2_norm, hinf_norm, impulse_on_grid, impulses_on_grid, realise
 from .pade import pade_polynomials
 from .plant import SOPTD
 from .stability import routh_hurwitz
@@ -46,6 +45,11 @@ MEASURE_KEYS = (
 )
 
 
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a.flags.writeable = False  # computed once and shared: nobody may change it
+    return a
+
+
 @dataclass(frozen=True)
 class PadeLoop:
     """The loop ``C G`` with a Padé delay as descending polynomials (scipy's convention):
@@ -60,17 +64,17 @@ class PadeLoop:
     #: the derivative filter's denominator ``Tf s + 1`` (``[1]`` without a filter)
     Dc: np.ndarray = field(default_factory=lambda: np.array([1.0]))
 
-    @property
+    @functools.cached_property
     def num(self) -> np.ndarray:
-        return self.K * np.polymul(self.Nc, self.Np)
+        return _frozen(self.K * np.polymul(self.Nc, self.Np))
 
-    @property
+    @functools.cached_property
     def den(self) -> np.ndarray:
-        return np.polymul([1.0, 0.0], np.polymul(self.Dc, np.polymul(self.P, self.Dp)))
+        return _frozen(np.polymul([1.0, 0.0], np.polymul(self.Dc, np.polymul(self.P, self.Dp))))
 
-    @property
+    @functools.cached_property
     def delta(self) -> np.ndarray:
-        return np.polyadd(self.den, self.num)
+        return _frozen(np.polyadd(self.den, self.num))
 
 
 def pade_loop(
@@ -168,26 +172,35 @@ def _horizon(delta: np.ndarray) -> float:
     return 40.0 / max(sigma, 1e-9)
 
 
-def _time_integrals(sys: SS, t_end: float, steps: int = 20000) -> tuple[float, float, float]:
-    t, e = impulse_on_grid(sys, t_end, steps)
-    a = np.abs(e)
-    return float(simpson(a, x=t)), float(simpson(e * e, x=t)), float(simpson(t * a, x=t))
+def _time_integrals(
+    systems: Sequence[SS], t_end: float, steps: int = 20000
+) -> list[tuple[float, float, float]]:
+    """``(IAE, ISE, ITAE)`` of each system's impulse response (one shared propagation)."""
+    t, ys = impulses_on_grid(systems, t_end, steps)
+    a = np.abs(ys)
+    # a uniform grid: scipy's composite rule with dx (its x= branch costs 5x more)
+    dt = t_end / steps
+    iae, ise, itae = (simpson(v, dx=dt, axis=1) for v in (a, ys * ys, t * a))
+    return [(float(iae[i]), float(ise[i]), float(itae[i])) for i in range(len(systems))]
 
 
 def _sup_abs(sys: SS, t_end: float, steps: int = 20000) -> float:
-    """``sup_t |C e^{At} B|`` on a grid, polished around the largest sample."""
+    """``sup_t |C e^{At} B|`` on a grid, polished around the largest sample by Newton steps
+    on the derivative (kept inside the two neighbouring grid intervals)."""
     t, y = impulse_on_grid(sys, t_end, steps)
     k = int(np.argmax(np.abs(y)))
     best = float(abs(y[k]))
     a, b = t[max(k - 1, 0)], t[min(k + 1, len(t) - 1)]
-    if b > a:
-
-        def neg(x: float) -> float:
-            return -abs(float((sys.C @ linalg.expm(sys.A * x) @ sys.B)[0, 0]))
-
-        res = minimize_scalar(neg, bounds=(a, b), method="bounded", options={"xatol": 1e-12})
-        best = max(best, -float(res.fun))
-    return best
+    x = float(t[k])
+    for _ in range(8):
+        d1, d2 = sys.impulse_at(x, 1), sys.impulse_at(x, 2)
+        if d2 == 0 or not math.isfinite(d1 / d2):
+            break
+        x_new = min(max(x - d1 / d2, a), b)
+        if abs(x_new - x) <= 1e-15 * max(abs(x), 1e-300):
+            break
+        x = x_new
+    return max(best, abs(sys.impulse_at(x)))
 
 
 @dataclass
@@ -327,8 +340,9 @@ def evaluate(
         t_end = _horizon(delta)
         m["J2u"] = h2_norm(realise(h_num, delta))
         m["Jinfu"] = _sup_abs(realise(f_num, s_delta), t_end)
-        m["IAE_sp"], m["ISE_sp"], m["ITAE_sp"] = _time_integrals(e_sp, t_end)
-        m["IAE_ld"], m["ISE_ld"], m["ITAE_ld"] = _time_integrals(y_ld, t_end)
+        sp, ld = _time_integrals([e_sp, y_ld], t_end)
+        m["IAE_sp"], m["ISE_sp"], m["ITAE_sp"] = sp
+        m["IAE_ld"], m["ISE_ld"], m["ITAE_ld"] = ld
     ex = exact_margins(plant, (Kp, Ki, Kd), Tf) if exact else None
     m = {k: float(v) for k, v in m.items()}
     return Evaluation(plant, (Kp, Ki, Kd), pade_order, stable, m, ex, np.roots(delta), Tf, (b, c))

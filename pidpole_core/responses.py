@@ -22,7 +22,7 @@ from scipy import linalg
 
 from ._types import FloatArray
 from .choices import ANTI_WINDUP
-from .lti import impulse_on_grid, realise
+from .lti import impulses_on_grid, realise
 from .measures import PAPER_MEASURES, evaluate, pade_loop
 from .plant import SOPTD
 
@@ -174,10 +174,7 @@ def _pade_responses(
     t_sp_u = realise(f_num, s_delta)
     t_d_y = realise(KNp, delta)  # Sd/s
     t_d_u = realise(-loop.num, s_delta)  # -T/s
-    t, ysp = impulse_on_grid(t_sp_y, t_end, steps)
-    _, usp = impulse_on_grid(t_sp_u, t_end, steps)
-    _, yd = impulse_on_grid(t_d_y, t_end, steps)
-    _, ud = impulse_on_grid(t_d_u, t_end, steps)
+    t, (ysp, usp, yd, ud) = impulses_on_grid([t_sp_y, t_sp_u, t_d_y, t_d_u], t_end, steps)
     return t, {"setpoint": (ysp, usp), "disturbance": (yd, ud)}
 
 
