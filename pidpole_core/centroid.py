@@ -91,12 +91,7 @@ def robust_centroid(
     >>> res["modality"]["k"], [m["size"] for m in res["modes"]]
     (2, [300, 100])
     """
-    from threadpoolctl import threadpool_limits
-
-    # a few thousand points: OpenMP threads cost more than they save (1.5x slower with two
-    # threads on an idle 2-core machine, far worse when another process is busy)
-    with threadpool_limits(1):
-        return _robust_centroid(points, max_modes, n_init, random_state)
+    return _robust_centroid(points, max_modes, n_init, random_state)
 
 
 def _robust_centroid(
@@ -142,12 +137,7 @@ def centroid_from_summary(
     :func:`subsample_indices` (in that order). ``points()`` returns every stable row; it is
     called only when the set is multimodal (the modes' summaries need every member).
     """
-    from threadpoolctl import threadpool_limits
-
-    with threadpool_limits(1):
-        return _from_summary(
-            n, centre, d2, scale, subsample, points, max_modes, n_init, random_state
-        )
+    return _from_summary(n, centre, d2, scale, subsample, points, max_modes, n_init, random_state)
 
 
 def _from_summary(
@@ -161,9 +151,7 @@ def _from_summary(
     n_init: int,
     random_state: int,
 ) -> dict[str, Any]:
-    # scikit-learn takes ~1 s to import: load it only when clustering actually runs
-    from sklearn.cluster import KMeans
-    from sklearn.metrics import silhouette_score
+    from .kmeans import kmeans, nearest_centre, silhouette_scores
 
     mean = np.asarray(centre, dtype=float)
     whole = _summary(mean, n, d2)
@@ -178,29 +166,27 @@ def _from_summary(
     unit = np.array(scale, dtype=float)
     unit[unit == 0] = 1.0
     sub = (np.asarray(subsample, dtype=float) - mean) / unit
-    scores: dict[str, float] = {}
-    best_k, best_score, best_model = 1, -1.0, None
+    fits = {}
     for k in range(2, max_modes + 1):
         if sub.shape[0] < 10 * k:
             break
-        model = KMeans(n_clusters=k, n_init=n_init, random_state=random_state).fit(sub)
-        if len(np.unique(model.labels_)) < 2:
-            continue
-        score = float(
-            silhouette_score(
-                sub,
-                model.labels_,
-                sample_size=min(_SILHOUETTE_SAMPLE, sub.shape[0]),
-                random_state=random_state,
-            )
-        )
+        fit = kmeans(sub, k, n_init=n_init, random_state=random_state)
+        if len(np.unique(fit.labels)) >= 2:
+            fits[k] = fit
+    size = min(_SILHOUETTE_SAMPLE, sub.shape[0])
+    values = silhouette_scores(sub, [f.labels for f in fits.values()], size, random_state)
+    scores: dict[str, float] = {}
+    best_k, best_score, best_fit = 1, -1.0, None
+    for (k, fit), score in zip(fits.items(), values, strict=True):
+        if not np.isfinite(score):
+            continue  # one cluster only in the silhouette's sample
         scores[str(k)] = score
         if score > best_score:
-            best_k, best_score, best_model = k, score, model
+            best_k, best_score, best_fit = k, score, fit
     modes: list[dict[str, Any]] = []
-    if best_model is not None and best_score > SILHOUETTE_THRESHOLD:
+    if best_fit is not None and best_score > SILHOUETTE_THRESHOLD:
         pts = np.asarray(points(), dtype=float)
-        labels = best_model.predict((pts - mean) / unit)
+        labels = nearest_centre((pts - mean) / unit, best_fit.centres)
         for label in range(best_k):
             member = pts[labels == label]
             if member.shape[0]:

@@ -167,13 +167,13 @@ def _preload(**_kwargs) -> None:
     # the pool process was forked from the main one, which sweeps: its pooled database
     # connections belong to the parent
     db.after_fork()
-    # scikit-learn takes ~1 s to import: pay it when a worker process starts, not inside the
-    # first reduction of every job
+    # scikit-learn takes ~1 s to import (a study's cost measurements time its KMeans): pay it
+    # when a worker process starts, not inside the first study reduction
     import sklearn.cluster
     import sklearn.metrics  # noqa: F401
 
-    # and the compiled kernel of the default orders: loaded from its disk cache (compiled
-    # there by the first process after an installation)
+    # and the compiled kernels (sampling of the default orders, k-means): loaded from their
+    # disk caches (compiled there by the first process after an installation)
     from pidpole_core.pipeline.compiled import warm_up
 
     warm_up()

@@ -150,14 +150,17 @@ def block_stability(
 
 
 def warm_up(order: int = 3) -> None:
-    """Load (or compile) the kernels of design and stability order ``order`` now, so that the
-    first shard of a process does not pay it."""
+    """Load (or compile) the kernels of design and stability order ``order`` and the
+    modality check's k-means now, so that the first shard or reduction of a process does not
+    pay it."""
     from ..gains import POLE_TYPES
+    from ..kmeans import warm_up as warm_kmeans
     from ..loop import loop_polynomial
     from ..plant import SOPTD
 
     if not available():
         return
+    warm_kmeans()
     loop = loop_polynomial(SOPTD(1.0, 1.0, 1.0, 1.0), order)
     lead = float(loop.leading)
     monic = type(loop)(loop.order, loop.A / lead, loop.Bp / lead, loop.Bi / lead, loop.Bd / lead)
