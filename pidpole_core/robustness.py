@@ -16,13 +16,12 @@ from typing import Any
 import numpy as np
 
 from ._types import BoolArray, FloatArray
+from .batch import ISO_MEASURES, iso_measures
 from .delay import exact_stable_params
 from .gains import _polymul
-from .lti import hinf_norm, realise
-from .measures import PAPER_MEASURES, evaluate, pade_loop
 from .pade import pade_polynomials
 from .plant import SOPTD
-from .stability import _routh_columns, routh_hurwitz
+from .stability import _routh_columns
 
 __all__ = [
     "DEFAULT_LEVELS",
@@ -35,8 +34,6 @@ __all__ = [
 #: 5 % steps; d = 1 would allow T = 0 or zeta = 0.
 DEFAULT_LEVELS = tuple(round(0.05 * k, 2) for k in range(1, 20))
 PAIRS = (("L", "T"), ("L", "zeta"), ("T", "zeta"))
-#: The paper's 11 measures plus the sensitivity peaks.
-ISO_MEASURES = (*PAPER_MEASURES, "Ms", "Mt")
 Gains = tuple[float, float, float]
 
 
@@ -125,10 +122,11 @@ def max_allowable_perturbation(
 
 def _iso_grid(
     plant: SOPTD,
+    gains: Sequence[float],
     d: float,
     n: int,
     pairs: Sequence[tuple[str, str]],
-    cell: Callable[[SOPTD], dict[str, Any]],
+    pade_order: int,
     keys: Sequence[str],
     progress: Callable[[int, int], None] | None = None,
 ) -> dict[str, Any]:
@@ -140,18 +138,18 @@ def _iso_grid(
     for a, b in pairs:
         xa = np.linspace(nominal[a] * (1 - d), nominal[a] * (1 + d), n)
         xb = np.linspace(nominal[b] * (1 - d), nominal[b] * (1 + d), n)
-        grids = {m: np.empty((n, n)) for m in (*keys, "stable")}
-        for i, va in enumerate(xa):
-            for j, vb in enumerate(xb):
-                params = dict(nominal)
-                params[a], params[b] = va, vb
-                values = cell(SOPTD(plant.K, params["L"], params["T"], params["zeta"]))
-                for m in (*keys, "stable"):
-                    grids[m][j, i] = values[m]
-                done += 1
-                if progress is not None:
-                    progress(done, total)
+        params = {k: np.full((n, n), v) for k, v in nominal.items()}
+        params[a] = np.broadcast_to(xa[None, :], (n, n))
+        params[b] = np.broadcast_to(xb[:, None], (n, n))
+        # the whole grid of the pair in one batch; grids[m][j, i] is (xa[i], xb[j])
+        values = iso_measures(
+            plant.K, params["L"], params["T"], params["zeta"], gains, pade_order, keys
+        )
+        grids = {m: values[m].reshape(n, n) for m in (*keys, "stable")}
         out["pairs"][f"{a},{b}"] = {a: xa, b: xb, "x": a, "y": b, "grids": grids}
+        done += n * n
+        if progress is not None:
+            progress(done, total)
     return out
 
 
@@ -168,15 +166,11 @@ def iso_performance(
     """The paper's 11 measures (and Ms, Mt) on ``n x n`` grids over pairs of parameters.
 
     For each pair, the two parameters sweep ``[p (1 - d), p (1 + d)]`` with the third at its
-    nominal value. Unstable grid points hold ``inf`` norms (see :func:`evaluate`).
-    ``progress(cells_done, cells_total)`` is called after each grid point.
+    nominal value. Unstable grid points hold ``inf`` norms (see :func:`evaluate`). Each pair's
+    grid is one batch (:func:`pidpole_core.batch.iso_measures`);
+    ``progress(cells_done, cells_total)`` is called after each pair.
     """
-
-    def cell(p: SOPTD) -> dict[str, Any]:
-        ev = evaluate(p, gains, pade_order=pade_order, exact=False)
-        return {**{m: ev[m] for m in ISO_MEASURES}, "stable": ev.stable}
-
-    return _iso_grid(plant, d, n, pairs, cell, ISO_MEASURES, progress)
+    return _iso_grid(plant, gains, d, n, pairs, pade_order, ISO_MEASURES, progress)
 
 
 def iso_peaks(
@@ -194,15 +188,4 @@ def iso_peaks(
     peaks = tuple(measures)
     if not peaks or any(m not in ("Ms", "Mt") for m in peaks):
         raise ValueError("measures must name Ms and/or Mt")
-
-    def cell(p: SOPTD) -> dict[str, Any]:
-        loop = pade_loop(p, gains, pade_order)
-        delta = loop.delta
-        stable = bool(routh_hurwitz(delta, ascending=False)) and gains[1] * p.K != 0
-        out: dict[str, Any] = {"stable": stable}
-        for m in peaks:
-            num = loop.den if m == "Ms" else loop.num  # S = den / Delta, T = num / Delta
-            out[m] = hinf_norm(realise(num, delta))[0] if stable else math.inf
-        return out
-
-    return _iso_grid(plant, d, n, pairs, cell, peaks)
+    return _iso_grid(plant, gains, d, n, pairs, pade_order, peaks)

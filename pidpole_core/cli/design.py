@@ -229,8 +229,9 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 def cmd_plot(args: argparse.Namespace) -> int:
     from ..baselines import baseline_gains
+    from ..batch import ISO_MEASURES
     from ..figures import FORMATS, plot_contours, plot_pole_zero, plot_region, plot_responses, save
-    from ..robustness import ISO_MEASURES, iso_performance
+    from ..robustness import iso_performance
 
     if not args.out.lower().endswith(FORMATS):
         raise UsageError(f"--out must end in {' or '.join(FORMATS)}")

@@ -113,7 +113,8 @@ MEASURE_UNITS = {
 
 
 def cmd_robustness(args: argparse.Namespace) -> int:
-    from ..robustness import ISO_MEASURES, iso_performance, max_allowable_perturbation
+    from ..batch import ISO_MEASURES
+    from ..robustness import iso_performance, max_allowable_perturbation
 
     plant, gains = plant_from_args(args), gains_from_args(args)
     if args.plants < 1:
