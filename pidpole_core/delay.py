@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.optimize import brentq, minimize_scalar
+from scipy.optimize import minimize_scalar
 
 from ._types import BoolArray, ComplexArray, FloatArray
 from .plant import SOPTD
@@ -330,21 +330,55 @@ def _phase_crossover_gains(
         mag = np.abs(_loop(plant, gains, grid, Tf))
         estimate = np.maximum(mag[brackets], mag[brackets + 1])
         brackets = np.sort(brackets[np.argsort(estimate)[::-1][:_REFINED_CROSSOVERS]])
-    out = []
-    for i in brackets:
-        target = -math.pi + _TWO_PI * max(level[i], level[i + 1])
-        try:
-            w = brentq(
-                lambda x, t=target: float(_phase(plant, gains, x, Tf)) - t,
-                grid[i],
-                grid[i + 1],
-                xtol=1e-14,
-                rtol=1e-13,
-            )
-        except ValueError:
-            continue
-        out.append(float(abs(_loop(plant, gains, w, Tf))))
-    return out
+    if brackets.size == 0:
+        return []
+    target = -math.pi + _TWO_PI * np.maximum(level[brackets], level[brackets + 1])
+    w = _phase_roots(plant, gains, Tf, grid[brackets], grid[brackets + 1], target)
+    return [float(v) for v in np.abs(_loop(plant, gains, w, Tf))]
+
+
+def _phase_slope(plant: SOPTD, gains: Gains, w: FloatArray, Tf: float) -> FloatArray:
+    """``d phi / d w`` of :func:`_phase` (closed form: ``d atan2(y, x) = (x dy - y dx) /
+    (x^2 + y^2)`` for the controller's and the plant's factors, ``-L`` for the delay)."""
+    Kp, Ki, Kd = gains
+    if Tf != 0.0:
+        Kp, Kd = Kp + Ki * Tf, Kp * Tf + Kd
+    wn, z = plant.omega, plant.zeta
+    x_n, y_n = Ki - Kd * w * w, Kp * w
+    x_p, y_p = wn * wn - w * w, 2.0 * z * wn * w
+    slope: FloatArray = (
+        Kp * (Ki + Kd * w * w) / (x_n * x_n + y_n * y_n)
+        - 2.0 * z * wn * (wn * wn + w * w) / (x_p * x_p + y_p * y_p)
+        - plant.L
+    )
+    if Tf != 0.0:
+        slope = slope - Tf / (1.0 + (Tf * w) ** 2)
+    return slope
+
+
+def _phase_roots(
+    plant: SOPTD, gains: Gains, Tf: float, lo: FloatArray, hi: FloatArray, target: FloatArray
+) -> FloatArray:
+    """The frequencies in ``[lo, hi]`` where the phase crosses ``target``, all brackets at
+    once: Newton steps on the closed-form slope, bisection wherever a step would leave the
+    bracket, until the bracket or the step is at rounding level."""
+    lo, hi = lo.astype(float).copy(), hi.astype(float).copy()
+    f_lo = _phase(plant, gains, lo, Tf) - target
+    w = 0.5 * (lo + hi)
+    for _ in range(100):
+        f = _phase(plant, gains, w, Tf) - target
+        left = np.sign(f) == np.sign(f_lo)  # the root lies right of w
+        lo, f_lo = np.where(left, w, lo), np.where(left, f, f_lo)
+        hi = np.where(left, hi, w)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            step = w - f / _phase_slope(plant, gains, w, Tf)
+        inside = np.isfinite(step) & (step > lo) & (step < hi)
+        new = np.where(inside, step, 0.5 * (lo + hi))
+        done = (np.abs(new - w) <= 1e-15 * np.abs(w)) | (hi - lo <= 1e-15 * np.abs(hi)) | (f == 0)
+        w = np.where(f == 0, w, new)
+        if done.all():
+            break
+    return w
 
 
 def exact_margins(plant: SOPTD, gains: Sequence[float], Tf: float = 0.0) -> dict[str, Any]:

@@ -124,12 +124,12 @@ def _imag_axis_frequencies(sys: SS, gamma: float) -> np.ndarray:
     """Frequencies where |H(jw)| = gamma: imaginary-axis eigenvalues of the Hamiltonian."""
     A, B, C, D = sys.A, sys.B, sys.C, sys.D
     R = D * D - gamma * gamma
-    H = np.block(
-        [
-            [A - B @ C * (D / R), -gamma * (B @ B.T) / R],
-            [gamma * (C.T @ C) / R, -A.T + C.T @ B.T * (D / R)],
-        ]
-    )
+    n = sys.order
+    H = np.empty((2 * n, 2 * n))
+    H[:n, :n] = A - B @ C * (D / R)
+    H[:n, n:] = -gamma * (B @ B.T) / R
+    H[n:, :n] = gamma * (C.T @ C) / R
+    H[n:, n:] = -A.T + C.T @ B.T * (D / R)
     ev = np.linalg.eigvals(H)
     scale = max(1.0, float(np.max(np.abs(ev))))
     on_axis = ev[(np.abs(ev.real) <= 1e-7 * scale) & (ev.imag >= 0)]
@@ -145,7 +145,8 @@ def hinf_norm(sys: SS, rtol: float = 1e-9) -> tuple[float, float]:
     """
     if sys.order == 0:
         return abs(sys.D), math.inf
-    lam = np.linalg.eigvals(sys.A)
+    modal = sys._modal
+    lam = modal[0] if modal is not None else np.linalg.eigvals(sys.A)
     if np.max(lam.real) >= 0:
         return math.inf, math.nan
     cands = np.concatenate([[0.0], np.abs(lam.imag), np.abs(lam)])
