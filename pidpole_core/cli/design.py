@@ -22,7 +22,7 @@ from ._args import (
     int_or_exact,
     plant_from_args,
 )
-from ._output import advance, print_json, progress_bar
+from ._output import advance, print_json, progress_bar, step_bar
 
 
 def add_commands(sub: Any) -> None:
@@ -104,14 +104,27 @@ def run_design(args: argparse.Namespace, plant: SOPTD) -> DesignResult:
     from ..pipeline import design
 
     options = design_options(args)
-    bar = progress_bar(args, "sampling", "block")
+    bars = [progress_bar(args, "sampling", "block")]
+    steps = 1 + 2 * len(args.pole_types)
+
+    def stage(name: str) -> None:  # the sampling is over: a bar of the reduction's steps
+        if len(bars) == 1:
+            if bars[0] is not None:
+                bars[0].close()
+            bars.append(step_bar(args, steps, "reduction")[0])
+        if bars[-1] is not None:
+            bars[-1].set_postfix_str(name)
+            bars[-1].update(1)
+
     try:
-        return design(plant, args.samples, args.seed, progress=advance(bar), **options)
+        return design(
+            plant, args.samples, args.seed, progress=advance(bars[0]), stage=stage, **options
+        )
     except ValueError as exc:
         raise UsageError(str(exc)) from None
     finally:
-        if bar is not None:
-            bar.close()
+        if bars[-1] is not None:
+            bars[-1].close()
 
 
 def format_design(result: DesignResult) -> str:

@@ -227,14 +227,17 @@ def finish_reduction(
     points_of: Callable[[str], FloatArray] | None = None,
     *,
     elapsed: Callable[[], float],
+    stage: Callable[[str], None] | None = None,
 ) -> DesignResult:
     """Medians, scale, modality and measures from the shards' summaries: the design result.
 
     ``stats`` are the merged shard statistics (its masks may be empty); ``points_of(pt)``
     returns the selected design's stable rows ``(n, 6)`` and is called only for a multimodal
     stable set. Without it the points the summaries kept are used, else the masks in
-    ``stats``. ``elapsed()`` gives the design's wall time so far (``timing["wall_s"]``).
+    ``stats``. ``elapsed()`` gives the design's wall time so far (``timing["wall_s"]``);
+    ``stage(name)`` is told as the modality check and the measures of each pole type start.
     """
+    say = stage or (lambda _name: None)
     t0 = time.thread_time()
     ordered = in_block_order(config, summaries, "summaries")
     kept: dict[DesignKey, list[FloatArray]] = {}  # rows the summaries kept (in-process)
@@ -268,6 +271,7 @@ def finish_reduction(
         if index.shape[0] != plan.subsample[pt].shape[0]:
             raise ValueError(f"{pt}: summaries hold {index.shape[0]} subsample rows")
         sub = sub_rows[np.searchsorted(index, plan.subsample[pt])]
+        say(f"modality check, {pt} poles")
         summary = centroid_from_summary(
             n,
             centre,
@@ -285,6 +289,7 @@ def finish_reduction(
             summary["centroid"] = {"Kp": summary["Kp"], "Ki": summary["Ki"], "Kd": summary["Kd"]}
             summary.update(Kp=kp, Ki=ki, Kd=kd, robust_source="nearest_kept_point")
         gains = (summary["Kp"], summary["Ki"], summary["Kd"])
+        say(f"measures, {pt} poles")
         ev = evaluate(config.plant, gains, pade_order=config.pade_order)
         summary["measures"] = {"stable": ev.stable, **ev.measures, "exact": ev.exact}
         summary["standard"] = standard_form(summary["Kp"], summary["Ki"], summary["Kd"])
@@ -302,11 +307,13 @@ def reduce_shards(
     config: DesignConfig,
     shards: Sequence[ShardResult],
     elapsed: Callable[[], float] | None = None,
+    stage: Callable[[str], None] | None = None,
 ) -> DesignResult:
     """The whole deterministic reduction in one process: plan, one summary per shard, finish.
 
     The distributed service runs the same three steps, the summaries in parallel.
-    ``elapsed()`` is the design's wall time so far (default: since this call).
+    ``elapsed()`` is the design's wall time so far (default: since this call); ``stage(name)``
+    is told as each step starts (see :func:`finish_reduction`).
     """
     if elapsed is None:
         start = time.perf_counter()
@@ -316,9 +323,11 @@ def reduce_shards(
 
     merged = merge_shards(config, shards)
     plan = reduction_plan(config, merged)
+    if stage is not None:
+        stage("point summaries")
     summaries = []
     for shard in sorted(shards, key=lambda s: s.first_block):
         a, b = shard.first_block, shard.last_block
         masks = {pt: merged.masks[pt, kf][a:b] for pt, kf in plan.designs.items()}
         summaries.append(summarise_shard(config, plan, masks, a, b, keep_points=True))
-    return finish_reduction(config, plan, merged, summaries, elapsed=elapsed)
+    return finish_reduction(config, plan, merged, summaries, elapsed=elapsed, stage=stage)

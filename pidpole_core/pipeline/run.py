@@ -68,12 +68,14 @@ def run_design(
     progress: Callable[[int, int], None] | None = None,
     threads: int = 1,
     kernel: str = "auto",
+    stage: Callable[[str], None] | None = None,
 ) -> DesignResult:
     """Sample ``config`` in ``shards`` parts one after another and reduce them.
 
     The result depends neither on ``shards`` nor on ``threads`` (blocks sampled side by side)
     nor on ``kernel`` (:func:`~pidpole_core.pipeline.kernel.resolve_kernel`).
-    ``progress(blocks_done, blocks_total)`` is called after each block.
+    ``progress(blocks_done, blocks_total)`` is called after each block, ``stage(name)`` as
+    each step of the reduction starts (:func:`~pidpole_core.pipeline.reduction.reduce_shards`).
     """
     start = time.perf_counter()
     total = n_blocks(config.samples)
@@ -89,7 +91,7 @@ def run_design(
         sample_shard(config, a, b, tick, kernel=kernel, threads=threads)
         for a, b in split_blocks(config.samples, shards)
     ]
-    return reduce_shards(config, results, elapsed=lambda: time.perf_counter() - start)
+    return reduce_shards(config, results, elapsed=lambda: time.perf_counter() - start, stage=stage)
 
 
 def design(
@@ -111,6 +113,7 @@ def design(
     min_pm: float | None = None,
     progress: Callable[[int, int], None] | None = None,
     threads: int = 1,
+    stage: Callable[[str], None] | None = None,
 ) -> DesignResult:
     """Robust PID design for ``plant`` by Monte Carlo dominant pole placement.
 
@@ -143,6 +146,9 @@ def design(
         kept point nearest it when the centroid misses a target (``robust_source``).
     progress : callable, optional
         ``progress(blocks_done, blocks_total)`` after each block.
+    stage : callable, optional
+        ``stage(name)`` as each step of the reduction after the sampling starts (the points'
+        summaries, then the modality check and the measures of each pole type).
     threads : int
         Sample this many blocks side by side (the compiled kernel and numpy release the GIL);
         never changes the result.
@@ -177,4 +183,4 @@ def design(
         max_ms=max_ms,
         min_pm=min_pm,
     )
-    return run_design(config, shards, progress, threads=threads)
+    return run_design(config, shards, progress, threads=threads, stage=stage)

@@ -295,3 +295,20 @@ def test_reduction_parts_need_not_follow_the_shards():
         finish_reduction(cfg, plan, stats, parts[:1] + parts[2:], points_of, elapsed=lambda: 0.0)
     with pytest.raises(ValueError, match="cover"):
         finish_reduction(cfg, plan, stats, parts[1:], points_of, elapsed=lambda: 0.0)
+
+
+def test_design_reports_the_reduction_steps_and_they_change_nothing():
+    from pidpole_core import design, test_bench
+
+    plant = test_bench()["G5"]
+    seen: list[str] = []
+    told = design(plant, 20_000, 3, preset="published", stage=seen.append)
+    plain = design(plant, 20_000, 3, preset="published")
+    live = [pt for pt, kf in plain.selected.items() if kf is not None]
+    expected = ["point summaries"]
+    for pt in live:
+        expected += [f"modality check, {pt} poles", f"measures, {pt} poles"]
+    assert seen == expected
+    a, b = told.to_dict(), plain.to_dict()
+    a.pop("timing"), b.pop("timing")
+    assert a == b
