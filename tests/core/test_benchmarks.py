@@ -78,3 +78,19 @@ def test_study_benchmark_runs_at_small_size():
     report = json.loads(out.stdout)
     assert report["plants"] == 2 and report["report_s"] > 0
     assert 0 < report["designs_s"] < report["in_process_s"]
+
+
+def test_design_benchmark_runs_at_small_size():
+    bench = BENCH.parent / "bench_design.py"
+    out = subprocess.run(
+        [sys.executable, str(bench), "--samples", "20000", "--repeats", "1", "--grid", "3",
+         "--command-repeats", "1", "--json"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    report = json.loads(out.stdout)
+    assert report["modality_equals_sklearn"] is True
+    assert report["design_s"] > 0 and report["iso_s"] > 0
+    assert set(report["commands_s"]) >= {"pidpole --help", "robustness --iso", "compare"}
