@@ -188,13 +188,19 @@ def iso_measures(
     """
     from threadpoolctl import threadpool_limits
 
-    # thousands of tiny LAPACK calls: BLAS threads only add wake-ups (up to 16 ms an expm
-    # on this 2-core machine, against 25 us on one thread)
     unknown = [m for m in measures if m not in ISO_MEASURES]
     if unknown:
         raise ValueError(f"unknown measure {unknown[0]!r}: one of {', '.join(ISO_MEASURES)}")
+    try:
+        pid = tuple(float(g) for g in gains)
+    except (TypeError, ValueError):
+        raise ValueError("gains must be three numbers (Kp, Ki, Kd)") from None
+    if len(pid) != 3 or not all(math.isfinite(g) for g in pid):
+        raise ValueError("gains must be three finite numbers (Kp, Ki, Kd)")
+    # thousands of tiny LAPACK calls: BLAS threads only add wake-ups (up to 16 ms an expm
+    # on this 2-core machine, against 25 us on one thread)
     with threadpool_limits(1):
-        return _iso_measures(K, L, T, zeta, gains, pade_order, set(measures))
+        return _iso_measures(K, L, T, zeta, pid, pade_order, set(measures))
 
 
 def _iso_measures(

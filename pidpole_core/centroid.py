@@ -6,7 +6,6 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike
 
 __all__ = [
     "centroid_from_summary",
@@ -68,8 +67,9 @@ def robust_centroid(
     """Centroid of the stable gains and a modality check over ``k = 1..max_modes``.
 
     The robust gains are the k-means centroid with ``k = 1``, which is exactly the mean.
-    Modality: k-means (``n_init`` restarts) on standardised gains for ``k = 2..max_modes``,
-    scored by the silhouette on a seeded subsample; the stable set is called multimodal when
+    Modality: k-means (``n_init`` restarts; scikit-learn's algorithm, compiled in
+    :mod:`pidpole_core.kmeans`) on standardised gains for ``k = 2..max_modes``, scored by the
+    silhouette on a seeded subsample; the stable set is called multimodal when
     the best silhouette exceeds :data:`SILHOUETTE_THRESHOLD`, and then every mode is reported
     (centroid, size, median distance, median squared distance), the largest marked.
 
@@ -91,12 +91,6 @@ def robust_centroid(
     >>> res["modality"]["k"], [m["size"] for m in res["modes"]]
     (2, [300, 100])
     """
-    return _robust_centroid(points, max_modes, n_init, random_state)
-
-
-def _robust_centroid(
-    points: ArrayLike, max_modes: int, n_init: int, random_state: int
-) -> dict[str, Any]:
     pts = np.asarray(points, dtype=float)
     if pts.ndim != 2 or pts.shape[1] != 3:
         raise ValueError("points must have shape (n, 3)")
@@ -137,20 +131,6 @@ def centroid_from_summary(
     :func:`subsample_indices` (in that order). ``points()`` returns every stable row; it is
     called only when the set is multimodal (the modes' summaries need every member).
     """
-    return _from_summary(n, centre, d2, scale, subsample, points, max_modes, n_init, random_state)
-
-
-def _from_summary(
-    n: int,
-    centre: ArrayLike,
-    d2: np.ndarray,
-    scale: ArrayLike,
-    subsample: ArrayLike,
-    points: Callable[[], np.ndarray],
-    max_modes: int,
-    n_init: int,
-    random_state: int,
-) -> dict[str, Any]:
     from .kmeans import kmeans, nearest_centre, silhouette_scores
 
     mean = np.asarray(centre, dtype=float)

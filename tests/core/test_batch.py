@@ -93,3 +93,7 @@ def test_only_the_asked_measures_are_computed():
     assert set(out) == {"Ms", "stable"}
     with pytest.raises(ValueError, match="unknown measure"):
         iso_measures(g.K, g.L, g.T, g.zeta, (0.5, 0.3, 0.2), measures=("IAE_sp",))
+    with pytest.raises(ValueError, match="gains"):
+        iso_measures(g.K, g.L, g.T, g.zeta, (0.5, float("nan"), 0.2))
+    with pytest.raises(ValueError):
+        iso_measures(g.K, -1.0, g.T, g.zeta, (0.5, 0.3, 0.2))  # the plant's own checks
