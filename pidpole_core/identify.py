@@ -32,6 +32,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.optimize import least_squares
 
+from ._text import short
 from .plant import SOPTD
 
 __all__ = ["Identification", "identify", "parse_csv", "read_csv", "simulate", "step_response"]
@@ -528,7 +529,7 @@ def parse_csv(
         if name not in header:
             listed = ", ".join(h if len(h) <= 40 else h[:37] + "..." for h in header[:20])
             more = ", ..." if len(header) > 20 else ""
-            raise ValueError(f"no column {_short(name)}; the header has {listed}{more}")
+            raise ValueError(f"no column {short(name)}; the header has {listed}{more}")
         j = header.index(name)
         values = []
         for i, row in enumerate(rows[1:], start=2):
@@ -537,7 +538,7 @@ def parse_csv(
             except (IndexError, ValueError):
                 cell = row[j] if j < len(row) else ""
                 raise ValueError(
-                    f"column {_short(name)}, row {i}: {_short(cell)} is not a number"
+                    f"column {short(name)}, row {i}: {short(cell)} is not a number"
                 ) from None
         out.append(np.array(values))
     return out[0], out[1], out[2]
@@ -549,9 +550,3 @@ def read_csv(
     """``(t, u, y)`` from a CSV file with a header row (see :func:`parse_csv`)."""
     with open(path, encoding="utf-8-sig") as fh:
         return parse_csv(fh.read(), time=time, input=input, output=output)
-
-
-def _short(value: object, limit: int = 40) -> str:
-    """``repr(value)`` cut to ``limit`` characters: messages never echo a large input."""
-    text = repr(value)
-    return text if len(text) <= limit else text[: limit - 3] + "..."

@@ -15,14 +15,9 @@ from pydantic import (
 )
 
 from pidpole_core import SOPTD, test_bench
+from pidpole_core._text import short
 from pidpole_core.gains import kp_expressions
 from pidpole_core.sampling import DesignSpace
-
-
-def short(value: object, limit: int = 40) -> str:
-    """``repr(value)`` cut to ``limit`` characters: error messages never echo a large input."""
-    text = repr(value)
-    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 class StrictModel(BaseModel):
