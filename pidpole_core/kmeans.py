@@ -314,17 +314,31 @@ def nearest_centre(points: ArrayLike, centres: ArrayLike) -> IntArray:
 
 @numba.njit(cache=True, nogil=True)
 def _cluster_distance_sums(S, labels, k):  # type: ignore[no-untyped-def]
-    # sums[l, i, c]: distance of sample i to the members of cluster c under labelling l;
-    # each pair's distance computed once, as sklearn's euclidean_distances computes it
+    # sums[l, i, c]: distance of sample i to the members of cluster c under labelling l.
+    # Each pair's distance is computed once (as sklearn's euclidean_distances computes it)
+    # and added once per side under the other point's combined labels (l1, l2, ...), one
+    # code among k1 k2 ... (24 for k = 2, 3, 4); the per-labelling sums are gathered at the end
     m, d = S.shape
+    nq = labels.shape[0]
+    sizes = np.ones(nq, np.int64)  # clusters per labelling
+    for q in range(nq):
+        for i in range(m):
+            sizes[q] = max(sizes[q], labels[q, i] + 1)
+    codes = 1
+    for q in range(nq):
+        codes *= sizes[q]
+    code = np.zeros(m, np.int64)
+    for i in range(m):
+        for q in range(nq):
+            code[i] = code[i] * sizes[q] + labels[q, i]
     sq = np.zeros(m)
     for i in range(m):
         for f in range(d):
             sq[i] += S[i, f] * S[i, f]
-    sums = np.zeros((labels.shape[0], m, k))
+    by_code = np.zeros((m, codes))
     ST = _transposed(S)
     row = np.empty(m)
-    acc = np.zeros((4, k))
+    acc = np.zeros((4, codes))
     for i in range(m):
         # one row of distances at a time, feature by feature: the loops vectorise
         for j in range(i + 1, m):
@@ -335,16 +349,23 @@ def _cluster_distance_sums(S, labels, k):  # type: ignore[no-untyped-def]
                 row[j] += c * col[j]
         for j in range(i + 1, m):
             row[j] = math.sqrt(max(-2.0 * row[j] + sq[i] + sq[j], 0.0))
-        for q in range(labels.shape[0]):
-            li, lab = labels[q, i], labels[q]
-            for r in range(4):  # four interleaved running sums per cluster: no waiting on one
-                for c in range(k):
-                    acc[r, c] = 0.0
-            for j in range(i + 1, m):
-                acc[j & 3, lab[j]] += row[j]
-                sums[q, j, li] += row[j]
-            for c in range(k):
-                sums[q, i, c] += (acc[0, c] + acc[1, c]) + (acc[2, c] + acc[3, c])
+        for r in range(4):  # four interleaved running sums per code: no waiting on one
+            for c in range(codes):
+                acc[r, c] = 0.0
+        ci = code[i]
+        for j in range(i + 1, m):
+            acc[j & 3, code[j]] += row[j]
+            by_code[j, ci] += row[j]
+        for c in range(codes):
+            by_code[i, c] += (acc[0, c] + acc[1, c]) + (acc[2, c] + acc[3, c])
+    sums = np.zeros((nq, m, k))
+    for c in range(codes):
+        rest = c
+        for q in range(nq - 1, -1, -1):  # the code's label under each labelling
+            lab = rest % sizes[q]
+            rest //= sizes[q]
+            for i in range(m):
+                sums[q, i, lab] += by_code[i, c]
     return sums
 
 
