@@ -8,6 +8,7 @@ the same samples, in the same order.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -111,10 +112,18 @@ def block_samples(space: DesignSpace, seed: int, block: int, samples: int) -> np
     start, stop = block_range(samples, block)
     if stop <= start:
         return np.empty((3, 0))
-    rng = np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(int(block),)))
+    return _drawn(space, int(seed), int(block), stop - start)
+
+
+@functools.lru_cache(maxsize=4)
+def _drawn(space: DesignSpace, seed: int, block: int, n: int) -> np.ndarray:
+    # the last few blocks, read-only: a design in one process draws each block twice (to
+    # sample it, then to regenerate the selected designs' points), ~1 ms each at 65536
+    rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(block,)))
     # (n, 3) row-major: sample j takes draws 3j..3j+2 whatever the block length
-    u = rng.random((stop - start, 3)).T
+    u = rng.random((n, 3)).T
     rows: np.ndarray = space.lows[:, None] + space.widths[:, None] * u
+    rows.flags.writeable = False
     return rows
 
 
