@@ -73,16 +73,18 @@ def _job_units(s: Session, jobs: list[Job]) -> list[_Due]:
         return []
     by_id = {j.id: j for j in jobs}
     shards: dict[str, list[tuple[int, bool, bool]]] = defaultdict(list)
+    stored: set[str] = set()
     ids = list(by_id)
-    for start in range(0, len(ids), 500):
+    for start in range(0, len(ids), 500):  # bounded IN lists, every active job
+        chunk = ids[start : start + 500]
         rows = s.execute(
             select(Shard.job_id, Shard.index, Shard.status, Shard.summary.is_not(None)).where(
-                Shard.job_id.in_(ids[start : start + 500])
+                Shard.job_id.in_(chunk)
             )
         )
         for job_id, index, status, summarised in rows:
             shards[job_id].append((index, status == "done", bool(summarised)))
-    stored = set(s.execute(select(Result.job_id).where(Result.job_id.in_(ids[:10_000]))).scalars())
+        stored.update(s.execute(select(Result.job_id).where(Result.job_id.in_(chunk))).scalars())
     out = []
     for job in jobs:
         since = job.created_at
