@@ -31,7 +31,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np
 from _timing import median_time
 
-from pidpole_core import PRESETS, DesignConfig, design, evaluate, test_bench
+from pidpole_core import PRESETS, DesignConfig, design, evaluate, sampling, test_bench
 from pidpole_core.centroid import centroid_from_summary, subsample_indices
 from pidpole_core.pipeline import sample_shard
 from pidpole_core.pipeline.compiled import warm_up
@@ -101,6 +101,7 @@ def _design_parts(plant: SOPTD, samples: int, seed: int, repeats: int) -> dict[s
     try:
         walls, samplings = [], []
         for _ in range(repeats):
+            sampling._drawn.cache_clear()
             res = design(plant, samples, seed, preset="published")
             walls.append(res.timing["wall_s"])
             samplings.append(res.timing["sampling_cpu_s"])
@@ -119,10 +120,12 @@ def _numpy_only_design(plant: str, samples: int, repeats: int) -> float:
     code = (
         "import time, statistics\n"
         "from pidpole_core import design, test_bench\n"
+        "from pidpole_core import sampling\n"
         f"p = test_bench()[{plant!r}]\n"
         f"design(p, {samples}, 1, preset='published')\n"
         "ts = []\n"
         f"for _ in range({repeats}):\n"
+        "    sampling._drawn.cache_clear()\n"
         "    t = time.perf_counter()\n"
         f"    design(p, {samples}, 1, preset='published')\n"
         "    ts.append(time.perf_counter() - t)\n"
@@ -170,10 +173,14 @@ def main(argv=None) -> int:
     sample_shard(config, 0, blocks, kernel="numba")
     for _ in range(3):
         result = design(plant, args.samples, 1, preset="published")
+    # every repeat is a fresh design: no draws left over from the last one
+    fresh = sampling._drawn.cache_clear
     t_numpy_sampling = median_time(
-        lambda: sample_shard(config, 0, blocks, kernel="numpy"), args.repeats
+        lambda: (fresh(), sample_shard(config, 0, blocks, kernel="numpy")), args.repeats
     )
-    t_design = median_time(lambda: design(plant, args.samples, 1, preset="published"), args.repeats)
+    t_design = median_time(
+        lambda: (fresh(), design(plant, args.samples, 1, preset="published")), args.repeats
+    )
     parts = _design_parts(plant, args.samples, 1, args.repeats)
     t_numpy_design = _numpy_only_design(args.plant, args.samples, args.repeats)
 
