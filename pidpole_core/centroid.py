@@ -42,14 +42,30 @@ def subsample_indices(n: int, random_state: int) -> np.ndarray:
     return np.random.default_rng(random_state).choice(n, MODALITY_SUBSAMPLE, replace=False)
 
 
+def _medians(d2: np.ndarray) -> tuple[float, float]:
+    """``(np.median(np.sqrt(d2)), np.median(d2))`` from one partition: ``sqrt`` keeps the
+    order, so both medians come from the same middle elements, combined as numpy does."""
+    d2 = np.asarray(d2, dtype=float)
+    n = d2.shape[0]
+    if n == 0 or np.isnan(d2).any():
+        return float(np.median(np.sqrt(d2))), float(np.median(d2))
+    k = n // 2
+    if n % 2:
+        mid = np.partition(d2, k)[k : k + 1]
+    else:
+        mid = np.partition(d2, [k - 1, k])[k - 1 : k + 1]
+    return float(np.mean(np.sqrt(mid))), float(np.mean(mid))
+
+
 def _summary(centre: np.ndarray, size: int, d2: np.ndarray) -> dict[str, Any]:
+    median_distance, median_sq_distance = _medians(d2)
     return {
         "Kp": float(centre[0]),
         "Ki": float(centre[1]),
         "Kd": float(centre[2]),
         "size": int(size),
-        "median_distance": float(np.median(np.sqrt(d2))),
-        "median_sq_distance": float(np.median(d2)),
+        "median_distance": median_distance,
+        "median_sq_distance": median_sq_distance,
     }
 
 

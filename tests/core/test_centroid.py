@@ -1,5 +1,7 @@
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from sklearn.cluster import KMeans
 
 from pidpole_core.centroid import robust_centroid
@@ -41,3 +43,16 @@ def test_tiny_sets_and_bad_shapes():
         robust_centroid(np.empty((0, 3)))
     with pytest.raises(ValueError):
         robust_centroid(np.ones((4, 2)))
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.lists(st.floats(0.0, 1e12, allow_nan=False), min_size=1, max_size=60),
+    st.booleans(),
+)
+def test_medians_from_one_partition_equal_numpy_bit_for_bit(values, ties):
+    from pidpole_core.centroid import _medians
+
+    d2 = np.array(values + values[:3] if ties else values)
+    # the reference is numpy's own median of each array
+    assert _medians(d2) == (float(np.median(np.sqrt(d2))), float(np.median(d2)))
