@@ -7,6 +7,7 @@ core never imports the service layers.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
 from typing import Any
@@ -86,6 +87,10 @@ def _cmd_worker(args: argparse.Namespace) -> int:
         f"--queues={','.join(names[q] for q in queues)}", f"--loglevel={args.loglevel}",
         "--without-gossip", "--without-mingle",
     ]  # fmt: skip
+    # one thread per pool process: the processes are the parallelism, and idle BLAS threads
+    # spinning after each small LAPACK call take the other processes' cores
+    for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(name, "1")
     return supervise(celery)
 
 

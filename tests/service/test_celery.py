@@ -159,3 +159,33 @@ def test_a_worker_that_dies_on_its_own_is_started_again(tmp_path, capsys):
     )
     assert supervise([sys.executable, "-c", script], pause=0.01) == 0
     assert "exited with status 3; starting it again" in capsys.readouterr().err
+
+
+def test_worker_processes_run_blas_on_one_thread(monkeypatch):
+    # the pool's processes are the parallelism: a worker's children get one BLAS thread each
+    import os
+
+    import services.cli as cli
+    from services.settings import get_settings
+
+    names = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+    before = {k: os.environ.pop(k, None) for k in names}
+    seen = {}
+
+    def fake_supervise(command, pause=1.0):
+        seen.update({k: os.environ.get(k) for k in names}, command=command)
+        return 0
+
+    monkeypatch.setenv("PIDPOLE_BROKER_URL", "redis://127.0.0.1:6379/13")
+    monkeypatch.setattr(cli, "supervise", fake_supervise)
+    get_settings.cache_clear()
+    try:
+        assert cli.main(["worker", "--concurrency", "1"]) == 0
+    finally:
+        get_settings.cache_clear()
+        for k, v in before.items():
+            os.environ.pop(k, None)
+            if v is not None:
+                os.environ[k] = v
+    assert all(seen[k] == "1" for k in names)
+    assert "--concurrency=1" in seen["command"]
