@@ -3,12 +3,13 @@
 The modality check clusters a few thousand 3-D points nine times per design, ten restarts
 each. scikit-learn's ``KMeans`` spends ~1 ms per restart there, most of it in per-call
 overhead, which made the check 3x the cost of sampling a 1e5-sample design. This module runs
-the same algorithm: greedy k-means++ seeding with scikit-learn's random draws (numpy, the same
-``RandomState`` calls in the same order), Lloyd iterations with its stopping rules and
-empty-cluster relocation (numba), the restart of least inertia kept as it keeps it. On the
-same input it returns scikit-learn's labels and centres (tests/core/test_kmeans.py compares
-them), at a tenth of the time. :func:`silhouette_scores` scores several labellings of one
-sample from one distance matrix (``sklearn.metrics.silhouette_score``'s values to rounding).
+the same algorithm with numba: greedy k-means++ seeding from the random numbers scikit-learn
+draws (taken from numpy's ``RandomState`` in the same order), Lloyd iterations with its
+stopping rules and empty-cluster relocation, the restart of least inertia kept as it keeps
+it. On the same input it returns scikit-learn's labels and centres (tests/core/test_kmeans.py
+compares them) in a fifth of the time. :func:`silhouette_scores` scores several labellings of
+one sample computing each pair's distance once (``sklearn.metrics.silhouette_score``'s values
+to rounding).
 """
 
 from __future__ import annotations
@@ -274,6 +275,8 @@ def kmeans(
     X = np.array(points, dtype=float, order="C")
     if X.ndim != 2 or X.shape[0] < k or k < 1:
         raise ValueError("points must be (n, d) with n >= k >= 1")
+    if n_init < 1 or max_iter < 1:
+        raise ValueError("n_init and max_iter must be >= 1")
     mean = X.mean(axis=0)
     X -= mean
     x_sq = np.einsum("ij,ij->i", X, X)

@@ -143,3 +143,5 @@ def test_bad_input():
         kmeans(np.zeros((3, 3)), 4)
     with pytest.raises(ValueError):
         kmeans(np.zeros(5), 2)
+    with pytest.raises(ValueError):
+        kmeans(np.zeros((5, 3)), 2, n_init=0)

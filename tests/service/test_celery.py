@@ -170,7 +170,7 @@ def test_worker_processes_run_blas_on_one_thread(monkeypatch):
 
     names = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
     before = {k: os.environ.pop(k, None) for k in names}
-    seen = {}
+    seen: dict[str, object] = {}
 
     def fake_supervise(command, pause=1.0):
         seen.update({k: os.environ.get(k) for k in names}, command=command)
