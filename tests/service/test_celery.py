@@ -170,10 +170,12 @@ def test_worker_processes_run_blas_on_one_thread(monkeypatch):
 
     names = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
     before = {k: os.environ.pop(k, None) for k in names}
-    seen: dict[str, object] = {}
+    seen: dict[str, str | None] = {}
+    commands: list[list[str]] = []
 
     def fake_supervise(command, pause=1.0):
-        seen.update({k: os.environ.get(k) for k in names}, command=command)
+        seen.update({k: os.environ.get(k) for k in names})
+        commands.append(command)
         return 0
 
     monkeypatch.setenv("PIDPOLE_BROKER_URL", "redis://127.0.0.1:6379/13")
@@ -188,4 +190,4 @@ def test_worker_processes_run_blas_on_one_thread(monkeypatch):
             if v is not None:
                 os.environ[k] = v
     assert all(seen[k] == "1" for k in names)
-    assert "--concurrency=1" in seen["command"]
+    assert "--concurrency=1" in commands[0]
