@@ -31,7 +31,7 @@ from .lti import realise
 from .measures import PAPER_MEASURES, _horizon, _margins, _sup_abs, pade_loop
 from .pade import pade_polynomials
 from .plant import SOPTD
-from .stability import routh_hurwitz
+from .stability import polynomial_roots, routh_hurwitz
 
 __all__ = ["ISO_MEASURES", "iso_measures"]
 
@@ -111,19 +111,12 @@ def _magnitude(num: FloatArray, den: FloatArray, w: FloatArray) -> FloatArray:
 
 
 def _positive_roots(coef: FloatArray) -> FloatArray:
-    """Positive real roots of ascending polynomials (B, n + 1) with a nonzero leading
-    coefficient, as ``(B, n)`` with nan where there is none (ascending per row)."""
-    n = coef.shape[1] - 1
-    comp = np.zeros((coef.shape[0], n, n))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        first = -coef[:, n - 1 :: -1] / coef[:, n : n + 1]
-    # a vanished leading coefficient: no roots there
-    finite = np.asarray(np.isfinite(first).all(axis=1))
-    comp[:, 0, :] = np.where(finite[:, None], first, 0.0)
-    comp[:, np.arange(1, n), np.arange(n - 1)] = 1.0
-    roots = np.where(finite[:, None], np.linalg.eigvals(comp), np.nan)
+    """Positive real roots of ascending polynomials (B, n + 1), as ``(B, n)`` with nan where
+    there is none (ascending per row; none at all where the leading coefficient vanished)."""
+    roots = polynomial_roots(coef)
     scale = np.maximum(1.0, np.abs(roots))
-    real = (np.abs(roots.imag) <= 1e-7 * scale) & (roots.real > 0)
+    with np.errstate(invalid="ignore"):
+        real = (np.abs(roots.imag) <= 1e-7 * scale) & (roots.real > 0)
     return np.sort(np.where(real, roots.real, np.nan), axis=1)
 
 
@@ -145,7 +138,7 @@ def _hinf(num: FloatArray, den: FloatArray, poles: np.ndarray, ok: np.ndarray) -
         if idx.size == 0:
             break
         gamma = (1.0 + 2.0 * _RTOL) * glb[idx]
-        coef = _pad(nn[idx][:, ::-1], dd.shape[1])[:, ::-1] - gamma[:, None] ** 2 * dd[idx]
+        coef = nn[idx] - gamma[:, None] ** 2 * dd[idx]
         u = _positive_roots(coef)
         w = np.sqrt(u)
         mids = 0.5 * (w[:, :-1] + w[:, 1:])
@@ -230,10 +223,7 @@ def _iso_measures(
     width = den.shape[1]
     delta = den + _pad(num, width)
     stable = routh_hurwitz(delta, ascending=False) & (Ki * Kb != 0)
-    comp = np.zeros((size, width - 1, width - 1))
-    comp[:, 0, :] = -delta[:, 1:] / delta[:, :1]
-    comp[:, np.arange(1, width - 1), np.arange(width - 2)] = 1.0
-    poles = np.linalg.eigvals(comp)
+    poles = polynomial_roots(delta, ascending=False)
 
     systems = {  # numerators over delta: S/s (set-point error), Sd/s (load), T, S
         "e": _pad(PDp, width),

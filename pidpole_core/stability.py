@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
-__all__ = ["eigen_stable", "routh_hurwitz"]
+__all__ = ["eigen_stable", "polynomial_roots", "routh_hurwitz"]
 
 
 def _routh_columns(c: list[np.ndarray], monic: bool = False) -> np.ndarray:
@@ -90,22 +90,41 @@ def routh_hurwitz(coeffs: ArrayLike, *, ascending: bool = True) -> np.ndarray:
     return _routh_columns(list(flat)).reshape(shape)
 
 
-def eigen_stable(coeffs: ArrayLike, *, ascending: bool = True) -> np.ndarray:
-    """Reference test: max real part of the batched companion-matrix eigenvalues < 0."""
+def polynomial_roots(coeffs: ArrayLike, *, ascending: bool = True) -> np.ndarray:
+    """Roots of each polynomial in a batch: eigenvalues of the batched companion matrices.
+
+    Returns an array ``(..., n)`` of roots (complex, or real where numpy finds them all
+    real); rows whose leading coefficient is zero or whose coefficients are not finite hold
+    ``nan``.
+
+    Examples
+    --------
+    >>> np.sort(polynomial_roots([[6.0, 5.0, 1.0]]).real).round(12).tolist()  # (s+2)(s+3)
+    [[-3.0, -2.0]]
+    >>> bool(np.isnan(polynomial_roots([[1.0, 2.0, 0.0]])).all())  # no leading coefficient
+    True
+    """
     a = np.asarray(coeffs, dtype=float)
     if not ascending:
         a = a[..., ::-1]
     shape = a.shape[:-1]
     a = a.reshape(-1, a.shape[-1])
     n = a.shape[-1] - 1
-    lead = a[:, -1]
-    ok = np.isfinite(a).all(axis=1) & (lead != 0)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        first = -a[:, -2::-1] / a[:, -1:]
+    ok = np.isfinite(first).all(axis=1)
     comp = np.zeros((a.shape[0], n, n))
-    safe = np.where(ok, lead, 1.0)
-    comp[:, 0, :] = -np.where(ok[:, None], a[:, -2::-1], 0.0) / safe[:, None]
+    comp[:, 0, :] = np.where(ok[:, None], first, 0.0)
     if n > 1:
         idx = np.arange(n - 1)
         comp[:, idx + 1, idx] = 1.0
-    eig = np.linalg.eigvals(comp)
-    stable: np.ndarray = (ok & (eig.real.max(axis=1) < 0)).reshape(shape)
+    roots: np.ndarray = np.where(ok[:, None], np.linalg.eigvals(comp), np.nan)
+    return roots.reshape(*shape, n)
+
+
+def eigen_stable(coeffs: ArrayLike, *, ascending: bool = True) -> np.ndarray:
+    """Reference test: max real part of the batched companion-matrix eigenvalues < 0."""
+    roots = polynomial_roots(coeffs, ascending=ascending)
+    with np.errstate(invalid="ignore"):
+        stable: np.ndarray = np.asarray(np.all(roots.real < 0, axis=-1))  # nan rows: False
     return stable
