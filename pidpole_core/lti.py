@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import functools
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -16,7 +16,15 @@ from numpy.typing import ArrayLike
 from scipy import linalg
 from scipy.optimize import minimize_scalar
 
-__all__ = ["SS", "h2_norm", "hinf_norm", "impulse_on_grid", "impulses_on_grid", "realise"]
+__all__ = [
+    "SS",
+    "h2_norm",
+    "hinf_norm",
+    "impulse_on_grid",
+    "impulses_on_grid",
+    "newton_stationary",
+    "realise",
+]
 
 
 @dataclass(frozen=True)
@@ -179,26 +187,45 @@ def hinf_norm(sys: SS, rtol: float = 1e-9) -> tuple[float, float]:
     return glb, w_peak
 
 
+def newton_stationary(
+    slopes: Callable[[float], tuple[float, float]],
+    x: float,
+    lo: float,
+    hi: float,
+    *,
+    maximum: bool = False,
+) -> float:
+    """Newton steps towards a zero of ``f'`` from ``x``, kept inside ``[lo, hi]``;
+    ``slopes(x)`` gives ``(f'(x), f''(x))``. Stops where the curvature vanishes (or, with
+    ``maximum``, is not negative: not beside a maximum) or the step reaches rounding level."""
+    for _ in range(8):
+        d1, d2 = slopes(x)
+        usable = d2 < 0 if maximum else d2 != 0
+        if not (usable and math.isfinite(d1 / d2)):
+            break
+        x_new = min(max(x - d1 / d2, lo), hi)
+        if abs(x_new - x) <= 1e-15 * max(abs(x), 1e-300):
+            break
+        x = x_new
+    return x
+
+
 def _polish_peak(sys: SS, peak: float, w: float) -> tuple[float, float]:
     """Newton steps on ``d|H(jw)|^2/dw = 0`` from the peak ``(peak, w)`` the Hamiltonian
     test certified, inside ``w e^{+-1e-3}``; the attained value is kept only if larger."""
     assert sys._modal is not None
     lam, res = sys._modal
-    lo, hi = w * math.exp(-1e-3), w * math.exp(1e-3)
-    x = w
-    for _ in range(8):
+
+    def slopes(x: float) -> tuple[float, float]:
         p = 1.0 / (1j * x - lam)
         H = sys.D + np.sum(res * p)
         H1 = -1j * np.sum(res * p * p)
         H2 = -2.0 * np.sum(res * p * p * p)
         d1 = 2.0 * (np.conj(H) * H1).real
         d2 = 2.0 * (abs(H1) ** 2 + (np.conj(H) * H2).real)
-        if not (d2 < 0 and math.isfinite(d1 / d2)):
-            break  # not at a maximum's side: keep the certified value
-        x_new = min(max(x - d1 / d2, lo), hi)
-        if abs(x_new - x) <= 1e-15 * x:
-            break
-        x = x_new
+        return float(d1), float(d2)
+
+    x = newton_stationary(slopes, w, w * math.exp(-1e-3), w * math.exp(1e-3), maximum=True)
     value = float(abs(sys.freqresp(np.array([x]))[0]))
     return (value, x) if value > peak else (peak, w)
 

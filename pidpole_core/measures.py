@@ -22,7 +22,15 @@ import numpy as np
 from scipy.integrate import simpson
 
 from .delay import exact_margins
-from .lti import SS, h2_norm, hinf_norm, impulse_on_grid, impulses_on_grid, realise
+from .lti import (
+    SS,
+    h2_norm,
+    hinf_norm,
+    impulse_on_grid,
+    impulses_on_grid,
+    newton_stationary,
+    realise,
+)
 from .pade import pade_polynomials
 from .plant import SOPTD
 from .stability import routh_hurwitz
@@ -191,15 +199,7 @@ def _sup_abs(sys: SS, t_end: float, steps: int = 20000) -> float:
     k = int(np.argmax(np.abs(y)))
     best = float(abs(y[k]))
     a, b = t[max(k - 1, 0)], t[min(k + 1, len(t) - 1)]
-    x = float(t[k])
-    for _ in range(8):
-        d1, d2 = sys.impulse_at(x, 1), sys.impulse_at(x, 2)
-        if d2 == 0 or not math.isfinite(d1 / d2):
-            break
-        x_new = min(max(x - d1 / d2, a), b)
-        if abs(x_new - x) <= 1e-15 * max(abs(x), 1e-300):
-            break
-        x = x_new
+    x = newton_stationary(lambda v: (sys.impulse_at(v, 1), sys.impulse_at(v, 2)), float(t[k]), a, b)
     return max(best, abs(sys.impulse_at(x)))
 
 
