@@ -217,6 +217,16 @@ def _loop(plant: SOPTD, gains: Gains, w: ArrayLike, Tf: float = 0.0) -> ComplexA
     return (Kp + Ki / s + Kd * s / (Tf * s + 1.0)) * plant.frequency_response(w)
 
 
+def _filtered_numerator(gains: Gains, Tf: float) -> Gains:
+    """The PID with the filter ``Kd s/(Tf s + 1)`` over ``s (Tf s + 1)``: numerator
+    ``(Kp Tf + Kd) s^2 + (Kp + Ki Tf) s + Ki``, returned as the gains ``(Kp', Ki, Kd')`` of
+    the same shape (the unfiltered gains for ``Tf = 0``)."""
+    Kp, Ki, Kd = gains
+    if Tf == 0.0:
+        return Kp, Ki, Kd
+    return Kp + Ki * Tf, Ki, Kp * Tf + Kd
+
+
 def _phase(plant: SOPTD, gains: Gains, w: ArrayLike, Tf: float = 0.0) -> FloatArray:
     """The loop's continuous phase; the filter ``1/(Tf s + 1)`` turns the controller's
     numerator into ``(Kp Tf + Kd) s^2 + (Kp + Ki Tf) s + Ki`` and adds ``-atan(Tf w)``."""
@@ -225,7 +235,7 @@ def _phase(plant: SOPTD, gains: Gains, w: ArrayLike, Tf: float = 0.0) -> FloatAr
     if Tf == 0.0:
         return loop_phase(w, K, L, wn, z, Kp, Ki, Kd)
     wa = np.asarray(w, dtype=float)
-    shifted = loop_phase(wa, K, L, wn, z, Kp + Ki * Tf, Ki, Kp * Tf + Kd)
+    shifted = loop_phase(wa, K, L, wn, z, *_filtered_numerator(gains, Tf))
     out: FloatArray = shifted - np.arctan(Tf * wa)
     return out
 
@@ -233,8 +243,7 @@ def _phase(plant: SOPTD, gains: Gains, w: ArrayLike, Tf: float = 0.0) -> FloatAr
 def _filtered_crossovers(plant: SOPTD, gains: Gains, Tf: float) -> FloatArray:
     """Every ``w > 0`` with ``|L(jw)| = 1`` for the filtered PID: roots of the quartic in
     ``u = w^2``, ``K^2 |Nc(jw)|^2 = u |P(jw)|^2 (1 + Tf^2 u)``, ascending."""
-    Kp, Ki, Kd = gains
-    a, b = Kp + Ki * Tf, Kp * Tf + Kd  # the numerator (b s^2 + a s + Ki)
+    a, Ki, b = _filtered_numerator(gains, Tf)  # the numerator (b s^2 + a s + Ki)
     wn, z, K = plant.omega, plant.zeta, plant.K
     P = np.polynomial.Polynomial
     num = K * K * (P([Ki, -b]) ** 2 + P([0.0, a * a]))
@@ -340,9 +349,7 @@ def _phase_crossover_gains(
 def _phase_slope(plant: SOPTD, gains: Gains, w: FloatArray, Tf: float) -> FloatArray:
     """``d phi / d w`` of :func:`_phase` (closed form: ``d atan2(y, x) = (x dy - y dx) /
     (x^2 + y^2)`` for the controller's and the plant's factors, ``-L`` for the delay)."""
-    Kp, Ki, Kd = gains
-    if Tf != 0.0:
-        Kp, Kd = Kp + Ki * Tf, Kp * Tf + Kd
+    Kp, Ki, Kd = _filtered_numerator(gains, Tf)
     wn, z = plant.omega, plant.zeta
     x_n, y_n = Ki - Kd * w * w, Kp * w
     x_p, y_p = wn * wn - w * w, 2.0 * z * wn * w
