@@ -31,13 +31,14 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np
 from _timing import median_time
 
-from pidpole_core import PRESETS, DesignConfig, design, evaluate, sampling, test_bench
-from pidpole_core.centroid import centroid_from_summary, subsample_indices
-from pidpole_core.pipeline import sample_shard
-from pidpole_core.pipeline.compiled import warm_up
-from pidpole_core.plant import SOPTD
-from pidpole_core.robustness import PAIRS, iso_performance
-from pidpole_core.sampling import n_blocks
+from pidpole_core import PRESETS, DesignConfig, design, evaluate, test_bench
+from pidpole_core.analysis.robustness import PAIRS, iso_performance
+from pidpole_core.plants.plant import SOPTD
+from pidpole_core.tuning import sampling
+from pidpole_core.tuning.centroid import centroid_from_summary, subsample_indices
+from pidpole_core.tuning.pipeline import sample_shard
+from pidpole_core.tuning.pipeline.compiled import warm_up
+from pidpole_core.tuning.sampling import n_blocks
 
 COMMANDS = {
     "pidpole --help": ["--help"],
@@ -81,7 +82,7 @@ def _per_point_iso(plant: SOPTD, gains, d: float, n: int) -> None:
 
 def _design_parts(plant: SOPTD, samples: int, seed: int, repeats: int) -> dict[str, float]:
     """Median seconds of the design's sampling, modality checks and measures (wrapped)."""
-    import pidpole_core.pipeline.reduction as reduction
+    import pidpole_core.tuning.pipeline.reduction as reduction
 
     spent = {"centroid_from_summary": 0.0, "evaluate": 0.0}
     originals = {name: getattr(reduction, name) for name in spent}
@@ -120,7 +121,7 @@ def _numpy_only_design(plant: str, samples: int, repeats: int) -> float:
     code = (
         "import time, statistics\n"
         "from pidpole_core import design, test_bench\n"
-        "from pidpole_core import sampling\n"
+        "from pidpole_core.tuning import sampling\n"
         f"p = test_bench()[{plant!r}]\n"
         f"design(p, {samples}, 1, preset='published')\n"
         "ts = []\n"

@@ -30,16 +30,16 @@ import numpy as np
 from _timing import median_time
 
 from pidpole_core import PRESETS, DesignConfig, evaluate, test_bench
-from pidpole_core.baselines import simc
-from pidpole_core.loop import loop_polynomial
-from pidpole_core.pipeline import sample_shard
-from pidpole_core.plant import SOPTD
-from pidpole_core.robustness import (
+from pidpole_core.analysis.loop import loop_polynomial
+from pidpole_core.analysis.robustness import (
     DEFAULT_LEVELS,
     max_allowable_perturbation,
     perturbed_plants,
 )
-from pidpole_core.sampling import n_blocks
+from pidpole_core.plants.plant import SOPTD
+from pidpole_core.tuning.baselines import simc
+from pidpole_core.tuning.pipeline import sample_shard
+from pidpole_core.tuning.sampling import n_blocks
 
 
 def _python_control_measures(plant, gains):

@@ -37,10 +37,10 @@ import numpy as np
 from _timing import median_time
 
 from pidpole_core import PRESETS, DesignConfig, gains, test_bench
-from pidpole_core.loop import loop_polynomial
-from pidpole_core.pipeline import sample_shard
-from pidpole_core.sampling import block_samples, n_blocks
-from pidpole_core.stability import eigen_stable, routh_hurwitz
+from pidpole_core.analysis.loop import loop_polynomial
+from pidpole_core.analysis.stability import eigen_stable, routh_hurwitz
+from pidpole_core.tuning.pipeline import sample_shard
+from pidpole_core.tuning.sampling import block_samples, n_blocks
 
 
 def _subset_polynomials(config: DesignConfig, n: int) -> np.ndarray:
@@ -96,7 +96,7 @@ def _first_use(plant: str) -> dict:
     code = (
         "import time\n"
         "from pidpole_core import PRESETS, DesignConfig, test_bench\n"
-        "from pidpole_core.pipeline import sample_shard\n"
+        "from pidpole_core.tuning.pipeline import sample_shard\n"
         f"c = DesignConfig(test_bench()[{plant!r}], 65536, 1, PRESETS['published'])\n"
         "t = time.perf_counter(); sample_shard(c, 0, 1, kernel='numba')\n"
         "print(time.perf_counter() - t)\n"

@@ -89,12 +89,12 @@ def _orchestration(base: str, job: dict) -> float:
 
 
 def _kernel_block(blocks: int) -> float:
-    from pidpole_core.pipeline import DesignConfig, sample_shard
-    from pidpole_core.sampling import PRESETS
+    from pidpole_core.tuning.pipeline import DesignConfig, sample_shard
+    from pidpole_core.tuning.sampling import PRESETS
 
     cfg = DesignConfig(test_bench()["G9"], blocks * 65536, 1, PRESETS["published"])
     if blocks == 1:  # the warm-up: load the compiled kernel as a worker process does
-        from pidpole_core.pipeline.compiled import warm_up
+        from pidpole_core.tuning.pipeline.compiled import warm_up
 
         warm_up()
     t0 = time.perf_counter()

@@ -25,8 +25,8 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # for tests.service.helpers
 
-from pidpole_core.report import render_report
-from pidpole_core.study import study
+from pidpole_core.studies.report import render_report
+from pidpole_core.studies.runner import study
 
 
 def _service_walls(plants, samples: int, redis_url: str) -> dict[int, float]:

@@ -10,12 +10,12 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 
 from ._types import FloatArray
-from .plant import SOPTD
+from .plants.plant import SOPTD
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-    from .identify import Identification
+    from .plants.identification import Identification
 
 __all__ = [
     "plot_boxplots",
@@ -72,8 +72,8 @@ def plot_responses(
     tracking_time: float | None = None,
 ) -> Figure:
     """Set-point and load-disturbance responses (y and u) of several controllers (the options
-    of :func:`pidpole_core.responses.responses`)."""
-    from .responses import default_horizon, responses
+    of :func:`pidpole_core.analysis.timeresp.responses`)."""
+    from .analysis.timeresp import default_horizon, responses
 
     fig = _figure(10, 6.5)
     axes = fig.subplots(2, 2, sharex=True)
@@ -129,7 +129,7 @@ def plot_pole_zero(
     """Closed-loop poles (x) and zeros of T (o) for each Padé order."""
     from matplotlib import colormaps
 
-    from .responses import pole_zero_map
+    from .analysis.timeresp import pole_zero_map
 
     maps = pole_zero_map(plant, gains, orders)
     fig = _figure(7, 6)

@@ -9,8 +9,8 @@ from __future__ import annotations
 from sqlalchemy import update
 from sqlalchemy.orm import Session
 
-from pidpole_core.pipeline import DesignConfig, design_config
-from pidpole_core.sampling import BLOCK_SIZE, DesignSpace, n_blocks
+from pidpole_core.tuning.pipeline import DesignConfig, design_config
+from pidpole_core.tuning.sampling import BLOCK_SIZE, DesignSpace, n_blocks
 
 from .db import session_scope
 from .errors import InvalidRequest

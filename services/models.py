@@ -106,7 +106,7 @@ class Job(Base):
         ForeignKey("studies.id", ondelete="CASCADE"), index=True, nullable=True
     )
     study_plant: Mapped[str | None] = mapped_column(String(64), nullable=True)
-    # the reduction: its plan (pidpole_core.pipeline.ReductionPlan.to_dict) once every shard
+    # the reduction: its plan (pidpole_core.tuning.pipeline.ReductionPlan.to_dict) once every shard
     # is done; stage "summarising" while the shards' summaries run, "final" once claimed
     plan: Mapped[dict | None] = mapped_column(JSON(none_as_null=True), nullable=True)
     reduce_stage: Mapped[str | None] = mapped_column(String(16), nullable=True)
@@ -139,7 +139,7 @@ class Shard(Base):
     masks: Mapped[bytes | None] = mapped_column("blob", LargeBinary, nullable=True)
     # npz of the per-block counts and gain sums (small: the plan reads only these)
     stats: Mapped[bytes | None] = mapped_column(LargeBinary, nullable=True)
-    # npz of the shard's part of the reduction (pidpole_core.pipeline.ShardSummary)
+    # npz of the shard's part of the reduction (pidpole_core.tuning.pipeline.ShardSummary)
     summary: Mapped[bytes | None] = mapped_column(LargeBinary, nullable=True)
 
     job: Mapped[Job] = relationship(back_populates="shards")

@@ -16,8 +16,8 @@ from pydantic import (
 
 from pidpole_core import SOPTD, test_bench
 from pidpole_core._text import short
-from pidpole_core.gains import kp_expressions
-from pidpole_core.sampling import DesignSpace
+from pidpole_core.tuning.matching import kp_expressions
+from pidpole_core.tuning.sampling import DesignSpace
 
 
 class StrictModel(BaseModel):

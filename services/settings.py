@@ -7,7 +7,7 @@ from functools import lru_cache
 from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
-from pidpole_core.sampling import BLOCK_SIZE
+from pidpole_core.tuning.sampling import BLOCK_SIZE
 
 
 class Settings(BaseSettings):

@@ -29,7 +29,8 @@ import numpy as np
 from sqlalchemy import func, select, update
 from sqlalchemy.exc import IntegrityError
 
-from pidpole_core.pipeline import (
+from pidpole_core.serialize import jsonable
+from pidpole_core.tuning.pipeline import (
     DesignConfig,
     ReductionPlan,
     ShardSummary,
@@ -38,9 +39,8 @@ from pidpole_core.pipeline import (
     reduction_plan,
     stable_points,
 )
-from pidpole_core.pipeline import sample_shard as sample_blocks
-from pidpole_core.pipeline import summarise_shard as summarise_blocks
-from pidpole_core.serialize import jsonable
+from pidpole_core.tuning.pipeline import sample_shard as sample_blocks
+from pidpole_core.tuning.pipeline import summarise_shard as summarise_blocks
 
 from . import studies
 from .db import session_scope

@@ -11,14 +11,14 @@ import numpy as np
 from sqlalchemy import select
 from sqlalchemy.orm import Session, defer
 
-from pidpole_core.pipeline import (
+from pidpole_core.tuning.pipeline import (
     DesignConfig,
     ShardResult,
     merge_shards,
     page_blocks,
     stable_points,
 )
-from pidpole_core.sampling import BLOCK_SIZE
+from pidpole_core.tuning.sampling import BLOCK_SIZE
 
 from .models import Job, Shard
 

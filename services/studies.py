@@ -5,7 +5,7 @@ submitted on their own (same shards, same reducer). When the reduction of a stud
 finishes, :func:`after_job` checks whether every job of the study has succeeded and claims the
 study reduction with a conditional update, so exactly one caller dispatches it.
 :func:`reduce_study` rebuilds each plant's design from its stored result and shard masks and
-runs :func:`pidpole_core.study.analyse` (and the report) — the same code as the in-process
+runs :func:`pidpole_core.studies.runner.analyse` (and the report) — the same code as the in-process
 study, hence the same document.
 """
 
@@ -18,7 +18,7 @@ from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from pidpole_core import SOPTD, DesignResult
-from pidpole_core.study import StudyConfig, analyse
+from pidpole_core.studies.runner import StudyConfig, analyse
 
 from .db import session_scope
 from .errors import InvalidRequest, Transient, run_step
@@ -163,7 +163,7 @@ def reduce_study(url: str, study_id: str) -> None:
     result = analyse(config, designs)
     report = None
     if want_report:
-        from pidpole_core.report import render_report
+        from pidpole_core.studies.report import render_report
 
         report = render_report(result)
     try:

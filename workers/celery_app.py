@@ -174,7 +174,7 @@ def _preload(**_kwargs) -> None:
 
     # and the compiled kernels (sampling of the default orders, k-means): loaded from their
     # disk caches (compiled there by the first process after an installation)
-    from pidpole_core.pipeline.compiled import warm_up
+    from pidpole_core.tuning.pipeline.compiled import warm_up
 
     warm_up()
 

@@ -6,7 +6,7 @@ from typing import Any
 
 from fastapi import APIRouter
 
-from pidpole_core.forms import convert
+from pidpole_core.implement.forms import convert
 from pidpole_core.serialize import jsonable
 from services.schemas import ConvertIn
 

@@ -7,7 +7,7 @@ from typing import Any
 from fastapi import APIRouter
 
 from pidpole_core import evaluate
-from pidpole_core.forms import filter_time
+from pidpole_core.implement.forms import filter_time
 from pidpole_core.serialize import jsonable
 from services.schemas import EvaluateIn
 

@@ -10,7 +10,7 @@ from fastapi import APIRouter, HTTPException, Query, Request, status
 from pydantic import ValidationError
 from starlette.concurrency import run_in_threadpool
 
-from pidpole_core.identify import identify, parse_csv
+from pidpole_core.plants.identification import identify, parse_csv
 from pidpole_core.serialize import jsonable
 from services.schemas import IdentificationOut, IdentifyIn
 

@@ -11,8 +11,8 @@ from fastapi import APIRouter, HTTPException, Query, Response, status
 from fastapi.responses import PlainTextResponse
 from sqlalchemy.orm import Session
 
-from pidpole_core.pipeline import POINT_COLUMNS
 from pidpole_core.serialize import jsonable
+from pidpole_core.tuning.pipeline import POINT_COLUMNS
 from services.jobs import cancel_job
 from services.models import Job
 from services.queries import owned_by, page, public_status, status_filter
@@ -204,8 +204,8 @@ def get_responses(
     controller of ``pole_type`` beside the SIMC, AMIGO and IMC tunings of the same plant, on
     one time grid of ``points`` samples (what ``pidpole plot responses --baselines`` draws)."""
     from pidpole_core import SOPTD
-    from pidpole_core.baselines import baseline_gains
-    from pidpole_core.responses import default_horizon, responses
+    from pidpole_core.analysis.timeresp import default_horizon, responses
+    from pidpole_core.tuning.baselines import baseline_gains
 
     doc = require_succeeded(_own_job(session, job_id, owner), "job").document
     robust = doc["robust"].get(pole_type)

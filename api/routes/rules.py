@@ -6,8 +6,8 @@ from typing import Any
 
 from fastapi import APIRouter
 
-from pidpole_core.rules import rules_document
 from pidpole_core.serialize import jsonable
+from pidpole_core.studies.rules import rules_document
 from services.schemas import RulesFitIn
 
 from ..deps import AUTH_RESPONSES, BUSY_RESPONSES, ComputeSlot, OwnerDep

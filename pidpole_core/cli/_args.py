@@ -9,10 +9,10 @@ import re
 from collections.abc import Callable, Sequence
 from typing import Any, NoReturn
 
-from ..gains import FORMULAS, POLE_TYPES
-from ..pipeline import DEFAULT_KP_FROM, STABILITY_MODES
-from ..plant import SOPTD, test_bench
-from ..sampling import PRESETS, DesignSpace
+from ..plants.plant import SOPTD, test_bench
+from ..tuning.matching import FORMULAS, POLE_TYPES
+from ..tuning.pipeline import DEFAULT_KP_FROM, STABILITY_MODES
+from ..tuning.sampling import PRESETS, DesignSpace
 
 
 class UsageError(Exception):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from ..forms import DISCRETIZATIONS, convert
+from ..implement.forms import DISCRETIZATIONS, convert
 from ._args import UsageError, add_gains_argument, gains_from_args
 from ._output import fmt, print_json
 

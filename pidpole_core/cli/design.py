@@ -6,10 +6,10 @@ import argparse
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from ..pipeline import DesignResult
+    from ..tuning.pipeline import DesignResult
 
 from ..choices import ANTI_WINDUP
-from ..plant import SOPTD
+from ..plants.plant import SOPTD
 from ._args import (
     UsageError,
     add_design_arguments,
@@ -101,7 +101,7 @@ def add_commands(sub: Any) -> None:
 
 def run_design(args: argparse.Namespace, plant: SOPTD) -> DesignResult:
     """The design the arguments ask for, with a progress bar over the sampled blocks."""
-    from ..pipeline import design
+    from ..tuning.pipeline import design
 
     options = design_options(args)
     bars = [progress_bar(args, "sampling", "block")]
@@ -214,7 +214,7 @@ def cmd_design(args: argparse.Namespace) -> int:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
-    from ..compare import compare
+    from ..studies.comparison import compare
 
     plant = plant_from_args(args)
     result = run_design(args, plant)
@@ -241,10 +241,10 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
-    from ..baselines import baseline_gains
-    from ..batch import ISO_MEASURES
+    from ..analysis.batch import ISO_MEASURES
+    from ..analysis.robustness import iso_performance
     from ..figures import FORMATS, plot_contours, plot_pole_zero, plot_region, plot_responses, save
-    from ..robustness import iso_performance
+    from ..tuning.baselines import baseline_gains
 
     if not args.out.lower().endswith(FORMATS):
         raise UsageError(f"--out must end in {' or '.join(FORMATS)}")

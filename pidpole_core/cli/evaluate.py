@@ -6,7 +6,7 @@ import argparse
 import math
 from typing import Any
 
-from ..forms import filter_time
+from ..implement.forms import filter_time
 from ._args import (
     UsageError,
     add_gains_argument,
@@ -67,7 +67,7 @@ def add_commands(sub: Any) -> None:
 
 
 def cmd_metrics(args: argparse.Namespace) -> int:
-    from ..measures import MEASURE_KEYS, evaluate
+    from ..analysis.measures import MEASURE_KEYS, evaluate
 
     plant, gains = plant_from_args(args), gains_from_args(args)
     try:
@@ -113,8 +113,8 @@ MEASURE_UNITS = {
 
 
 def cmd_robustness(args: argparse.Namespace) -> int:
-    from ..batch import ISO_MEASURES
-    from ..robustness import iso_performance, max_allowable_perturbation
+    from ..analysis.batch import ISO_MEASURES
+    from ..analysis.robustness import iso_performance, max_allowable_perturbation
 
     plant, gains = plant_from_args(args), gains_from_args(args)
     if args.plants < 1:

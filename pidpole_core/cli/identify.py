@@ -8,9 +8,9 @@ import sys
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from ..identify import Identification
+    from ..plants.identification import Identification
 
-from ..reduce import half_rule
+from ..plants.halfrule import half_rule
 from ._args import UsageError, add_output_arguments
 from ._output import fmt, print_json
 
@@ -73,7 +73,7 @@ def format_identification(res: Identification, source: str) -> str:
 
 
 def cmd_identify(args: argparse.Namespace) -> int:
-    from ..identify import identify, read_csv
+    from ..plants.identification import identify, read_csv
 
     try:
         t, u, y = read_csv(args.data, time=args.time, input=args.input, output=args.output)

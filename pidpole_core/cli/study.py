@@ -10,8 +10,8 @@ from pathlib import Path
 from typing import Any
 
 from ..choices import SCALINGS, TERM_CHOICES
-from ..gains import POLE_TYPES
-from ..plant import SOPTD, test_bench
+from ..plants.plant import SOPTD, test_bench
+from ..tuning.matching import POLE_TYPES
 from ._args import (
     UsageError,
     add_output_arguments,
@@ -124,7 +124,7 @@ def _check_writable_dir(path: str) -> None:
 
 
 def cmd_study(args: argparse.Namespace) -> int:
-    from ..study import study
+    from ..studies.runner import study
 
     bench = test_bench()
     plants = args.plants or list(bench)
@@ -147,7 +147,7 @@ def cmd_study(args: argparse.Namespace) -> int:
             progress=step,
         )
         if args.report:
-            from ..report import write_report
+            from ..studies.report import write_report
 
             step("report")
             path = write_report(result, args.report)
@@ -167,7 +167,7 @@ def cmd_study(args: argparse.Namespace) -> int:
 
 
 def format_study(doc: dict[str, Any]) -> str:
-    from ..rules import scaled_label
+    from ..studies.rules import scaled_label
 
     lines = [
         f"{'plant':6} {'poles':8} {'Kp':>9} {'Ki':>9} {'Kd':>9} {'Ms':>7} {'dmax':>5}",
@@ -215,8 +215,8 @@ def format_study(doc: dict[str, Any]) -> str:
 
 
 def cmd_rule(args: argparse.Namespace) -> int:
-    from ..rules import apply_rules, fit_bench_rules
-    from ..study import rules_from_document
+    from ..studies.rules import apply_rules, fit_bench_rules
+    from ..studies.runner import rules_from_document
 
     plant = plant_from_args(args)
     if args.study:
@@ -279,7 +279,7 @@ def cmd_rule(args: argparse.Namespace) -> int:
 
 
 def cmd_fit_rules(args: argparse.Namespace) -> int:
-    from ..rules import read_designs, rules_document, scaled_label
+    from ..studies.rules import read_designs, rules_document, scaled_label
 
     try:
         with open(args.designs, encoding="utf-8-sig") as fh:

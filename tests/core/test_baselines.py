@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from pidpole_core import exact_margins, test_bench
-from pidpole_core.baselines import _step, amigo, baseline_gains, foptd_model, imc, simc
+from pidpole_core.tuning.baselines import _step, amigo, baseline_gains, foptd_model, imc, simc
 
 BENCH = test_bench()
 

@@ -1,4 +1,4 @@
-"""pidpole_core.batch.iso_measures against pidpole_core.evaluate, plant by plant.
+"""pidpole_core.analysis.batch.iso_measures against pidpole_core.evaluate, plant by plant.
 
 evaluate is the scalar reference (itself tested against python-control in test_measures.py
 and test_interop.py). Stated tolerance: H-infinity norms within 1e-8 relative (the batch stops
@@ -13,8 +13,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pidpole_core import evaluate, test_bench
-from pidpole_core.batch import ISO_MEASURES, iso_measures
-from pidpole_core.plant import SOPTD
+from pidpole_core.analysis.batch import ISO_MEASURES, iso_measures
+from pidpole_core.plants.plant import SOPTD
 
 HINF = {"Jinfd", "Jinfn", "Jinfe", "Ms", "Mt"}
 

@@ -4,7 +4,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from sklearn.cluster import KMeans
 
-from pidpole_core.centroid import robust_centroid
+from pidpole_core.tuning.centroid import robust_centroid
 
 
 def test_single_blob_is_unimodal_and_centroid_is_kmeans_k1():
@@ -51,7 +51,7 @@ def test_tiny_sets_and_bad_shapes():
     st.booleans(),
 )
 def test_medians_from_one_partition_equal_numpy_bit_for_bit(values, ties):
-    from pidpole_core.centroid import _medians
+    from pidpole_core.tuning.centroid import _medians
 
     d2 = np.array(values + values[:3] if ties else values)
     # the reference is numpy's own median of each array

@@ -334,7 +334,7 @@ def test_study_json_and_rule_from_it(tmp_path):
     assert rule.returncode == 0, rule.stderr
     got = json.loads(rule.stdout)
     # the gains are the rule's polynomials over K at x = L/T = 0.9, z = 1
-    from pidpole_core.rules import TERMS
+    from pidpole_core.studies.rules import TERMS
 
     for gain, r in doc["tuning_rules"]["real"].items():
         poly = sum(
@@ -374,7 +374,7 @@ def test_study_and_rule_bad_input_exit_2(args, fragment):
 def _write_step_test(path, plant, columns=("time_s", "CV", "PV"), noise=0.005, seed=0):
     import numpy as np
 
-    from pidpole_core.identify import simulate
+    from pidpole_core.plants.identification import simulate
 
     rng = np.random.default_rng(seed)
     t = np.arange(0.0, 60.0, 0.1)

@@ -10,13 +10,13 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from pidpole_core import SOPTD, design, test_bench
-from pidpole_core.gains import kp_expressions
-from pidpole_core.loop import loop_polynomial
-from pidpole_core.pipeline import design_config, sample_shard, stable_points
-from pidpole_core.pipeline import kernel as kernel_module
-from pidpole_core.pipeline.compiled import block_gains, cache_dir
-from pidpole_core.pipeline.kernel import _design_gains, _monic, resolve_kernel
-from pidpole_core.sampling import BLOCK_SIZE, DesignSpace, block_samples, n_blocks
+from pidpole_core.analysis.loop import loop_polynomial
+from pidpole_core.tuning.matching import kp_expressions
+from pidpole_core.tuning.pipeline import design_config, sample_shard, stable_points
+from pidpole_core.tuning.pipeline import kernel as kernel_module
+from pidpole_core.tuning.pipeline.compiled import block_gains, cache_dir
+from pidpole_core.tuning.pipeline.kernel import _design_gains, _monic, resolve_kernel
+from pidpole_core.tuning.sampling import BLOCK_SIZE, DesignSpace, block_samples, n_blocks
 
 
 def same_shards(a, b, designs) -> None:
@@ -120,7 +120,7 @@ def test_the_kernel_choice():
 
 
 def test_the_generated_kernels_are_cached_where_configured(tmp_path, monkeypatch):
-    import pidpole_core.pipeline.compiled as compiled
+    import pidpole_core.tuning.pipeline.compiled as compiled
 
     monkeypatch.setenv("PIDPOLE_KERNEL_CACHE", str(tmp_path / "kernels"))
     assert cache_dir() == tmp_path / "kernels"

@@ -15,10 +15,10 @@ from hypothesis import strategies as st
 from scipy.optimize import brentq
 
 from pidpole_core import PRESETS, SOPTD, design, exact_margins, exact_stable, gains, test_bench
-from pidpole_core.delay import gain_crossovers
-from pidpole_core.loop import loop_polynomial
-from pidpole_core.sampling import block_samples
-from pidpole_core.stability import eigen_stable
+from pidpole_core.analysis.delay import gain_crossovers
+from pidpole_core.analysis.loop import loop_polynomial
+from pidpole_core.analysis.stability import eigen_stable
+from pidpole_core.tuning.sampling import block_samples
 
 BENCH = test_bench()
 

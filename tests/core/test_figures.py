@@ -1,8 +1,8 @@
 import pytest
 
 from pidpole_core import design, test_bench
+from pidpole_core.analysis.robustness import iso_performance
 from pidpole_core.figures import plot_contours, plot_pole_zero, plot_region, plot_responses, save
-from pidpole_core.robustness import iso_performance
 
 G = test_bench()["G5"]
 GAINS = (0.9, 0.45, 1.1)

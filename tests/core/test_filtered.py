@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 
 from pidpole_core import design, evaluate, test_bench
-from pidpole_core.delay import exact_margins
-from pidpole_core.measures import pade_loop
-from pidpole_core.stability import routh_hurwitz
+from pidpole_core.analysis.delay import exact_margins
+from pidpole_core.analysis.measures import pade_loop
+from pidpole_core.analysis.stability import routh_hurwitz
 
 BENCH = test_bench()
 

@@ -14,7 +14,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 from scipy import signal
 
-from pidpole_core.forms import (
+from pidpole_core.implement.forms import (
     convert,
     discretize,
     from_series,

@@ -13,7 +13,7 @@ from hypothesis import assume, given
 from hypothesis import strategies as st
 
 from pidpole_core import SOPTD, gains, test_bench
-from pidpole_core.gains import kp_expressions
+from pidpole_core.tuning.matching import kp_expressions
 
 # -- closed forms (r = 3), w = 1/T ----------------------------------------------------------
 

@@ -13,8 +13,8 @@ import pytest
 from scipy import signal
 
 from pidpole_core import SOPTD, design, evaluate, test_bench
-from pidpole_core.identify import identify, read_csv, simulate, step_response
-from pidpole_core.reduce import half_rule
+from pidpole_core.plants.halfrule import half_rule
+from pidpole_core.plants.identification import identify, read_csv, simulate, step_response
 
 BENCH = test_bench()
 

@@ -2,7 +2,7 @@
 
 References: the transfer functions written out by hand from their definitions
 (docs/method.md §1, §2), ``control.pade`` for the delay model, and the roots of the loop
-polynomial built independently by :func:`pidpole_core.loop.loop_polynomial`.
+polynomial built independently by :func:`pidpole_core.analysis.loop.loop_polynomial`.
 """
 
 import control
@@ -17,7 +17,7 @@ from pidpole_core import (
     loop_transfer_function,
     test_bench,
 )
-from pidpole_core.loop import loop_polynomial
+from pidpole_core.analysis.loop import loop_polynomial
 
 BENCH = test_bench()
 W = np.geomspace(1e-3, 1e2, 60)

@@ -1,4 +1,5 @@
-"""pidpole_core.kmeans against scikit-learn (the reference it replaces in the modality check).
+"""pidpole_core.tuning.clustering against scikit-learn (the reference it replaces in the modality
+check).
 
 The documents must stay the same: the modality check's labels, its silhouettes (to rounding)
 and every mode come out as they did with ``sklearn.cluster.KMeans(k, n_init=10)`` and
@@ -15,8 +16,8 @@ from sklearn.metrics import silhouette_score
 from threadpoolctl import threadpool_limits
 
 from pidpole_core import design, test_bench
-from pidpole_core.centroid import SILHOUETTE_THRESHOLD, robust_centroid
-from pidpole_core.kmeans import kmeans, nearest_centre, silhouette_scores
+from pidpole_core.tuning.centroid import SILHOUETTE_THRESHOLD, robust_centroid
+from pidpole_core.tuning.clustering import kmeans, nearest_centre, silhouette_scores
 
 
 def _mixture(rng: np.random.Generator) -> np.ndarray:

@@ -1,4 +1,5 @@
-"""pidpole_core.lti against scipy.signal and python-control (independent implementations)."""
+"""pidpole_core.analysis.lti against scipy.signal and python-control (independent
+implementations)."""
 
 import control
 import numpy as np
@@ -7,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy import signal
 
-from pidpole_core.lti import SS, hinf_norm, impulse_on_grid, impulses_on_grid, realise
+from pidpole_core.analysis.lti import SS, hinf_norm, impulse_on_grid, impulses_on_grid, realise
 
 
 def _stable_den(rng: np.random.Generator, order: int) -> np.ndarray:

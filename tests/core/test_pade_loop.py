@@ -10,8 +10,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from pidpole_core import SOPTD
-from pidpole_core.loop import loop_polynomial
-from pidpole_core.pade import pade_coefficients, pade_polynomials
+from pidpole_core.analysis.loop import loop_polynomial
+from pidpole_core.analysis.pade import pade_coefficients, pade_polynomials
 
 
 @pytest.mark.parametrize("order", range(1, 11))

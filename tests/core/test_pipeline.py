@@ -8,12 +8,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import pidpole_core.sampling as sampling
+import pidpole_core.tuning.sampling as sampling
 from pidpole_core import PRESETS, DesignConfig, DesignSpace, design, gains, test_bench
-from pidpole_core.loop import loop_polynomial
-from pidpole_core.pipeline import TIMING_KEYS, ShardResult, reduce_shards, sample_shard
-from pidpole_core.sampling import block_samples, n_blocks, split_blocks
-from pidpole_core.stability import eigen_stable
+from pidpole_core.analysis.loop import loop_polynomial
+from pidpole_core.analysis.stability import eigen_stable
+from pidpole_core.tuning.pipeline import TIMING_KEYS, ShardResult, reduce_shards, sample_shard
+from pidpole_core.tuning.sampling import block_samples, n_blocks, split_blocks
 from tests.helpers import DESIGN_KEYS, ROBUST_KEYS
 
 BENCH = test_bench()
@@ -228,8 +228,8 @@ def test_distributed_reduction_matches_the_points_computed_directly(name, preset
     the exact medians of the distances). G7's complex set scores a silhouette of ~0.65 for
     k = 2: with the threshold lowered to 0.6 it is multimodal, so its modes come from the
     fallback over every point."""
-    import pidpole_core.centroid as centroid
-    from pidpole_core.centroid import robust_centroid
+    import pidpole_core.tuning.centroid as centroid
+    from pidpole_core.tuning.centroid import robust_centroid
 
     monkeypatch = pytest.MonkeyPatch()
     if name == "G7":
@@ -262,7 +262,7 @@ def test_reduction_parts_need_not_follow_the_shards():
     """Plan through JSON, summaries over another split than the sampling's: same bits."""
     import json
 
-    from pidpole_core.pipeline import (
+    from pidpole_core.tuning.pipeline import (
         ReductionPlan,
         finish_reduction,
         merge_shards,

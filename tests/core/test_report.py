@@ -8,8 +8,8 @@ import subprocess
 
 import pytest
 
-from pidpole_core.report import write_report
-from pidpole_core.study import study
+from pidpole_core.studies.report import write_report
+from pidpole_core.studies.runner import study
 from tests.helpers import require
 
 PROBE = """<script>

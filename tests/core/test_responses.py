@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from pidpole_core import loop_transfer_function, test_bench
-from pidpole_core.responses import pade_invariance, pole_zero_map, responses
+from pidpole_core.analysis.timeresp import pade_invariance, pole_zero_map, responses
 
 BENCH = test_bench()
 CASES = {"G1": (1.2, 0.5, 4.5), "G5": (0.9, 0.45, 1.1), "G9": (0.5, 0.34, 0.34)}

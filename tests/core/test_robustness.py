@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from pidpole_core import SOPTD, evaluate, exact_stable, test_bench
-from pidpole_core.robustness import (
+from pidpole_core.analysis.robustness import (
     DEFAULT_LEVELS,
     iso_performance,
     max_allowable_perturbation,
@@ -74,7 +74,7 @@ def test_bad_arguments():
 
 
 def test_iso_peaks_equal_the_full_iso_grids():
-    from pidpole_core.robustness import iso_peaks
+    from pidpole_core.analysis.robustness import iso_peaks
 
     plant = test_bench()["G5"]
     full = iso_performance(plant, (0.6, 0.35, 0.3), d=0.6, n=3)

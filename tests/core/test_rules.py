@@ -8,7 +8,7 @@ from hypothesis import strategies as st
 from scipy import stats
 
 from pidpole_core import SOPTD, test_bench
-from pidpole_core.rules import (
+from pidpole_core.studies.rules import (
     STATED,
     TERMS,
     fit_rule,

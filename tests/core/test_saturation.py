@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from pidpole_core import test_bench
-from pidpole_core.responses import responses
+from pidpole_core.analysis.timeresp import responses
 
 BENCH = test_bench()
 

@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from pidpole_core.stability import eigen_stable, routh_hurwitz
+from pidpole_core.analysis.stability import eigen_stable, routh_hurwitz
 
 
 def poly_from_roots(real_parts, imag_parts, n_real):

@@ -10,7 +10,7 @@ from scipy import stats as sps
 from statsmodels.multivariate.manova import MANOVA
 from statsmodels.multivariate.multivariate_ols import _MultivariateOLS
 
-from pidpole_core.stats import (
+from pidpole_core.studies.stats import (
     _helmert,
     hypothesis_tests,
     kruskal_bonferroni,

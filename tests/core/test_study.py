@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from pidpole_core import design, test_bench
-from pidpole_core.robustness import max_allowable_perturbation
-from pidpole_core.rules import TERMS
-from pidpole_core.study import StudyConfig, rules_from_document, study
+from pidpole_core.analysis.robustness import max_allowable_perturbation
+from pidpole_core.studies.rules import TERMS
+from pidpole_core.studies.runner import StudyConfig, rules_from_document, study
 
 
 @pytest.fixture(scope="module")

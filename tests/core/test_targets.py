@@ -1,17 +1,18 @@
 """Design to a robustness target: Ms and Pm with the true delay, decided per sample.
 
 References: the rigorous one-controller measures with the exact delay
-(:func:`pidpole_core.delay.exact_margins`, what ``evaluate`` reports: closed-form crossovers and
+(:func:`pidpole_core.analysis.delay.exact_margins`, what ``evaluate`` reports: closed-form
+crossovers and
 a guaranteed peak search), applied to a subsample of the kept and of the rejected samples.
 """
 
 import numpy as np
 import pytest
 
-import pidpole_core.pipeline.reduction as reduction
+import pidpole_core.tuning.pipeline.reduction as reduction
 from pidpole_core import design, evaluate, test_bench
-from pidpole_core.delay import exact_margins
-from pidpole_core.targets import peak_sensitivity, phase_margins, within_targets
+from pidpole_core.analysis.delay import exact_margins
+from pidpole_core.tuning.targets import peak_sensitivity, phase_margins, within_targets
 
 BENCH = test_bench()
 TOL = 1e-6  # relative: the vectorised peak against the guaranteed one

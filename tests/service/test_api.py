@@ -284,7 +284,7 @@ def test_reduction_steps_by_hand_redeliveries_and_the_multimodal_fallback(
     asks for the next step again, nothing is stored twice, and the result equals the CLI's.
     G7's complex set is multimodal once the silhouette threshold is 0.6 (its k = 2 score is
     ~0.65): the final step then regenerates every point from the stored masks."""
-    import pidpole_core.centroid as centroid
+    import pidpole_core.tuning.centroid as centroid
     import services.jobs as jobs
     import services.steps as steps
     from services.db import session_scope
@@ -328,7 +328,7 @@ def test_reduction_steps_by_hand_redeliveries_and_the_multimodal_fallback(
 def _step_data(plant, n=400, seed=0):
     import numpy as np
 
-    from pidpole_core.identify import simulate
+    from pidpole_core.plants.identification import simulate
 
     t = np.linspace(0.0, 40.0, n)
     u = np.where(t >= 2.0, 1.0, 0.0)
@@ -337,7 +337,7 @@ def _step_data(plant, n=400, seed=0):
 
 
 def test_identify_json_and_csv_give_the_library_document(sqlite_url):
-    from pidpole_core.identify import identify
+    from pidpole_core.plants.identification import identify
 
     t, u, y = _step_data(test_bench()["G2"])
     want = jsonable(identify(t, u, y).to_dict())
@@ -377,7 +377,7 @@ def test_identify_bad_data_is_422_naming_the_field_and_too_many_rows_413(sqlite_
 
 
 def test_convert_route_equals_the_library(sqlite_url):
-    from pidpole_core.forms import convert
+    from pidpole_core.implement.forms import convert
 
     body = {"gains": {"Kp": 2.0, "Ki": 0.5, "Kd": 1.0}, "filter_n": 10, "ts": 0.1}
     with client_for(sqlite_url) as c:
@@ -419,7 +419,7 @@ def test_evaluate_with_a_derivative_filter(sqlite_url):
 
 
 def test_fit_rules_route_equals_the_library(sqlite_url):
-    from pidpole_core.rules import rules_document
+    from pidpole_core.studies.rules import rules_document
 
     bench = test_bench()
     designs = [
@@ -441,8 +441,8 @@ def test_fit_rules_route_equals_the_library(sqlite_url):
 
 
 def test_responses_route_gives_the_librarys_responses_beside_the_baselines(sqlite_url):
-    from pidpole_core.baselines import baseline_gains
-    from pidpole_core.responses import default_horizon, responses
+    from pidpole_core.analysis.timeresp import default_horizon, responses
+    from pidpole_core.tuning.baselines import baseline_gains
 
     with client_for(sqlite_url) as c:
         jid = c.post("/v1/jobs", json=SMALL).json()["id"]

@@ -308,7 +308,7 @@ def test_migrate_failures_are_one_line_naming_the_database(pg_url):
 
 
 def test_a_page_of_points_regenerates_only_its_blocks(sqlite_url, monkeypatch):
-    import pidpole_core.pipeline.points as points
+    import pidpole_core.tuning.pipeline.points as points
 
     samples = 6 * 65536 + 11
     lib = design(test_bench()["G5"], samples, 7, preset="published")

@@ -121,8 +121,8 @@ def test_revision_0003_keeps_finished_jobs_and_recomputes_unfinished_ones(tmp_pa
     from sqlalchemy import text
 
     from pidpole_core import DesignConfig, test_bench
-    from pidpole_core.pipeline import sample_shard
-    from pidpole_core.sampling import BLOCK_SIZE, PRESETS
+    from pidpole_core.tuning.pipeline import sample_shard
+    from pidpole_core.tuning.sampling import BLOCK_SIZE, PRESETS
     from services.db import session_scope
     from services.models import Job, Shard
     from services.storage import load_shards

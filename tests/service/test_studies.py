@@ -7,7 +7,7 @@ import pytest
 from fastapi.testclient import TestClient
 
 from api.main import create_app
-from pidpole_core.study import study
+from pidpole_core.studies.runner import study
 from services.settings import Settings
 
 from .helpers import Worker, service_env, wait_finished

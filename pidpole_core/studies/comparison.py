@@ -1,0 +1,54 @@
+"""The robust controllers of a design beside the classical rules (SIMC, AMIGO, IMC), each
+with the same measures and perturbation scan."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from .._types import Document
+from ..analysis.measures import evaluate
+from ..analysis.robustness import max_allowable_perturbation
+from ..implement.forms import standard_form
+from ..plants.plant import SOPTD
+from ..tuning.baselines import baseline_gains
+from ..tuning.pipeline import DesignResult
+
+__all__ = ["compare"]
+
+
+def compare(plant: SOPTD, result: DesignResult, *, n_plants: int = 1000, seed: int = 0) -> Document:
+    """Evaluate the robust controllers of ``result`` and the baselines on ``plant``.
+
+    Returns ``{"plant", "design", "controllers"}``; ``controllers[name]`` holds ``gains``,
+    ``measures`` (Padé-3 loop, with the ``exact`` block) and ``max_allowable_perturbation``
+    (``pade``, ``exact``; ``n_plants`` perturbed plants per level, seeded by ``seed``).
+    Names are ``robust-<pole type>`` and ``SIMC``, ``AMIGO``, ``IMC``.
+
+    Examples
+    --------
+    >>> from pidpole_core import design, test_bench
+    >>> g = test_bench()["G5"]
+    >>> doc = compare(g, design(g, 5000, 1, preset="published"), n_plants=50)
+    >>> sorted(doc["controllers"])[:3]
+    ['AMIGO', 'IMC', 'SIMC']
+    """
+    controllers: dict[str, tuple[float, float, float]] = {}
+    for pt in result.config.pole_types:
+        r = result.robust[pt]
+        if r is not None:
+            controllers[f"robust-{pt}"] = (r["Kp"], r["Ki"], r["Kd"])
+    controllers.update(baseline_gains(plant))
+    rows: dict[str, Any] = {}
+    for name, gains in controllers.items():
+        ev = evaluate(plant, gains, pade_order=3)
+        robust = max_allowable_perturbation(plant, gains, n_plants=n_plants, seed=seed)
+        rows[name] = {
+            "gains": dict(zip(("Kp", "Ki", "Kd"), gains, strict=True)),
+            "standard": standard_form(*gains),
+            "measures": {"stable": ev.stable, **ev.measures, "exact": ev.exact},
+            "max_allowable_perturbation": {
+                "pade": robust["pade"]["max_allowable"],
+                "exact": robust["exact"]["max_allowable"],
+            },
+        }
+    return {"plant": plant.to_dict(), "design": result.to_dict(), "controllers": rows}

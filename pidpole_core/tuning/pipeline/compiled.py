@@ -1,0 +1,171 @@
+"""The compiled sampling kernel (numba): per sample, the desired polynomial, ``Ki``, ``Kd``, the
+Kp candidates and the Routh test in one pass, with no temporaries.
+
+Every floating-point operation is the numpy path's own, in the same order (no fastmath, no
+reassociation): ``(m wc)^2`` is a product like numpy's square, the coefficient products start
+from ``0.0 +`` as :func:`pidpole_core.tuning.matching._polymul` does, the least-squares numerator
+adds its
+terms from ``0.0`` in the same order, and the Routh recurrence is
+:func:`pidpole_core.analysis.stability._routh_columns` element by element. So the gains are the same
+bits and the stable masks the same booleans; ``tests/core/test_compiled.py`` checks it against
+the numpy path over random plants, boxes, seeds and orders. Sums of the stable gains are left
+to numpy (its pairwise summation defines them).
+
+Compiled on first use and cached on disk (``cache=True``): the first process after an
+installation pays the compilation (a few seconds), later ones load it. The kernel releases the
+GIL, so blocks can run in threads (:func:`pidpole_core.tuning.pipeline.sample_shard`'s ``threads``).
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import importlib.util
+import os
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..._types import FloatArray
+from .codegen import kernel_source
+
+__all__ = ["available", "block_gains", "block_stability", "cache_dir", "warm_up"]
+
+
+@functools.cache
+def available() -> bool:
+    """Whether numba imports here (the numpy path is used otherwise)."""
+    try:
+        import numba  # noqa: F401
+    except ImportError:  # pragma: no cover - numba is a dependency; kept for odd installs
+        return False
+    return True
+
+
+def cache_dir() -> Path:
+    """Where the generated kernels and numba's compiled code are kept: ``PIDPOLE_KERNEL_CACHE``,
+    else ``$XDG_CACHE_HOME/pidpole/kernels`` (``~/.cache/pidpole/kernels``)."""
+    configured = os.environ.get("PIDPOLE_KERNEL_CACHE")
+    if configured:
+        return Path(configured)
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "pidpole" / "kernels"
+
+
+_LOADED: set[tuple[int, int]] = set()
+
+
+def loaded(order: int, check_order: int) -> bool:
+    """Whether this process has the kernels of these orders loaded."""
+    return (order, check_order) in _LOADED
+
+
+@functools.cache
+def _module(order: int, check_order: int) -> Any:
+    """The kernels of one design order and stability order: generated, written once (the file
+    name carries a hash of the text, so a changed generator never reads a stale one), imported
+    from there so that numba caches their compiled code beside them."""
+    source = kernel_source(order, check_order)
+    digest = hashlib.sha256(source.encode()).hexdigest()[:16]
+    name = f"pidpole_kernel_r{order}_c{check_order}_{digest}"
+    for folder in (cache_dir(), Path(tempfile.gettempdir()) / "pidpole-kernels"):
+        path = folder / f"{name}.py"
+        try:
+            if not path.exists():
+                folder.mkdir(parents=True, exist_ok=True)
+                tmp = folder / f".{name}.{os.getpid()}.tmp"
+                tmp.write_text(source)
+                os.replace(tmp, path)  # atomic: concurrent writers write the same text
+            break
+        except OSError:  # not writable: the next folder
+            continue
+    else:  # pragma: no cover - no writable folder at all
+        raise OSError("no writable folder for the compiled kernels (set PIDPOLE_KERNEL_CACHE)")
+    spec = importlib.util.spec_from_file_location(name, path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module  # numba's cache finds the module again by its name
+    spec.loader.exec_module(module)
+    _LOADED.add((order, check_order))
+    return module
+
+
+def _codes(kp_from: tuple[str, ...]) -> np.ndarray:
+    return np.array([0 if k == "lsq" else int(k[1:]) for k in kp_from], dtype=np.int64)
+
+
+def _stack(loop: Any) -> FloatArray:
+    return np.ascontiguousarray(np.vstack([loop.A, loop.Bp, loop.Bi, loop.Bd]), dtype=float)
+
+
+def _scratch(loop: Any, n: int) -> FloatArray:
+    """Rows 1 .. r+1: the residuals of s^1 .. s^(r+1); row 0: the least-squares numerator."""
+    return np.empty((loop.degree - 1, n))
+
+
+def _lsq_scale(loop: Any) -> float:
+    n = loop.degree
+    return float(np.sum(loop.Bp[1 : n - 1] ** 2))  # as gains._solve_columns divides
+
+
+def block_gains(
+    loop: Any, order: int, pole_type: str, specs: FloatArray, kp_from: tuple[str, ...]
+) -> tuple[dict[str, FloatArray], FloatArray, FloatArray]:
+    """``({kp: Kp}, Ki, Kd)`` of the samples ``specs`` (3, n) for one pole type at design order
+    ``order``, as ``gains._solve_columns`` gives them."""
+    n = specs.shape[1]
+    Kp, Ki, Kd = np.empty((len(kp_from), n)), np.empty(n), np.empty(n)
+    fn = getattr(_module(order, order), f"gains_{pole_type}")
+    stacked = _stack(loop)
+    fn(np.ascontiguousarray(specs), stacked, stacked, float(loop.leading), _codes(kp_from),
+       _lsq_scale(loop), np.empty((0, 0), dtype=bool), Kp, Ki, Kd, _scratch(loop, n))  # fmt: skip
+    return {k: Kp[c] for c, k in enumerate(kp_from)}, Ki, Kd
+
+
+def block_stability(
+    loop: Any,
+    check: Any,
+    order: int,
+    check_order: int,
+    pole_type: str,
+    specs: FloatArray,
+    kp_from: tuple[str, ...],
+) -> tuple[dict[str, np.ndarray], dict[str, FloatArray], FloatArray, FloatArray]:
+    """``({kp: stable}, {kp: Kp}, Ki, Kd)``: gains as :func:`block_gains`, and the Routh
+    stability of ``check`` (the monic loop polynomial of order ``check_order``)."""
+    n = specs.shape[1]
+    stable = np.empty((len(kp_from), n), dtype=bool)
+    Kp, Ki, Kd = np.empty((len(kp_from), n)), np.empty(n), np.empty(n)
+    fn = getattr(_module(order, check_order), f"stability_{pole_type}")
+    fn(np.ascontiguousarray(specs), _stack(loop), _stack(check), float(loop.leading),
+       _codes(kp_from), _lsq_scale(loop), stable, Kp, Ki, Kd, _scratch(loop, n))  # fmt: skip
+    return (
+        {k: stable[c] for c, k in enumerate(kp_from)},
+        {k: Kp[c] for c, k in enumerate(kp_from)},
+        Ki,
+        Kd,
+    )
+
+
+def warm_up(order: int = 3) -> None:
+    """Load (or compile) the kernels of design and stability order ``order`` and the
+    modality check's k-means now, so that the first shard or reduction of a process does not
+    pay it."""
+    from ...analysis.loop import loop_polynomial
+    from ...plants.plant import SOPTD
+    from ..clustering import warm_up as warm_kmeans
+    from ..matching import POLE_TYPES
+
+    if not available():
+        return
+    warm_kmeans()
+    loop = loop_polynomial(SOPTD(1.0, 1.0, 1.0, 1.0), order)
+    lead = float(loop.leading)
+    monic = type(loop)(loop.order, loop.A / lead, loop.Bp / lead, loop.Bi / lead, loop.Bd / lead)
+    specs = np.ones((3, 1))
+    for pt in POLE_TYPES:
+        block_stability(monic, monic, order, order, pt, specs, ("s1",))
+        block_gains(monic, order, pt, specs, ("s1",))

@@ -1,0 +1,187 @@
+"""``design()``: the whole pipeline in one process (the service runs the same steps)."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+
+from ...plants.plant import SOPTD
+from ..matching import POLE_TYPES
+from ..sampling import DesignSpace, n_blocks, split_blocks
+from .config import DEFAULT_KP_FROM, DesignConfig
+from .kernel import sample_shard
+from .reduction import reduce_shards
+from .result import DesignResult
+
+__all__ = ["design", "design_config", "run_design"]
+
+
+def _names(values: Sequence[str]) -> tuple[str, ...]:
+    # "real,mixed" as well as ["real", "mixed"]
+    if isinstance(values, str):
+        return tuple(v.strip() for v in values.split(",") if v.strip())
+    return tuple(values)
+
+
+def design_config(
+    plant: SOPTD,
+    samples: int,
+    seed: int,
+    *,
+    space: DesignSpace | None = None,
+    preset: str | None = None,
+    pole_types: Sequence[str] = POLE_TYPES,
+    kp_from: Sequence[str] = DEFAULT_KP_FROM,
+    formulas: str = "derived",
+    pade_order: int = 3,
+    stability_pade_order: int | None = None,
+    random_state: int = 0,
+    stability: str = "pade",
+    max_ms: float | None = None,
+    min_pm: float | None = None,
+) -> DesignConfig:
+    """The :class:`DesignConfig` of :func:`design`'s keyword arguments (the same meaning)."""
+    if space is not None and preset is not None:
+        raise ValueError("give either space or preset, not both")
+    if space is None:
+        space = DesignSpace.preset(preset or "stated")
+    return DesignConfig(
+        plant=plant,
+        samples=samples,
+        seed=seed,
+        space=space,
+        pole_types=_names(pole_types),
+        kp_from=_names(kp_from),
+        formulas=formulas,
+        pade_order=pade_order,
+        stability_pade_order=stability_pade_order,
+        random_state=random_state,
+        stability=stability,
+        max_ms=max_ms,
+        min_pm=min_pm,
+    )
+
+
+def run_design(
+    config: DesignConfig,
+    shards: int = 1,
+    progress: Callable[[int, int], None] | None = None,
+    threads: int = 1,
+    kernel: str = "auto",
+    stage: Callable[[str], None] | None = None,
+) -> DesignResult:
+    """Sample ``config`` in ``shards`` parts one after another and reduce them.
+
+    The result depends neither on ``shards`` nor on ``threads`` (blocks sampled side by side)
+    nor on ``kernel`` (:func:`~pidpole_core.tuning.pipeline.kernel.resolve_kernel`).
+    ``progress(blocks_done, blocks_total)`` is called after each block, ``stage(name)`` as
+    each step of the reduction starts
+    (:func:`~pidpole_core.tuning.pipeline.reduction.reduce_shards`).
+    """
+    start = time.perf_counter()
+    total = n_blocks(config.samples)
+    done = 0
+
+    def tick(k: int) -> None:
+        nonlocal done
+        done += k
+        if progress is not None:
+            progress(done, total)
+
+    results = [
+        sample_shard(config, a, b, tick, kernel=kernel, threads=threads)
+        for a, b in split_blocks(config.samples, shards)
+    ]
+    return reduce_shards(config, results, elapsed=lambda: time.perf_counter() - start, stage=stage)
+
+
+def design(
+    plant: SOPTD,
+    samples: int,
+    seed: int,
+    *,
+    space: DesignSpace | None = None,
+    preset: str | None = None,
+    pole_types: Sequence[str] = POLE_TYPES,
+    kp_from: Sequence[str] = DEFAULT_KP_FROM,
+    formulas: str = "derived",
+    pade_order: int = 3,
+    stability_pade_order: int | None = None,
+    shards: int = 1,
+    random_state: int = 0,
+    stability: str = "pade",
+    max_ms: float | None = None,
+    min_pm: float | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    threads: int = 1,
+    stage: Callable[[str], None] | None = None,
+) -> DesignResult:
+    """Robust PID design for ``plant`` by Monte Carlo dominant pole placement.
+
+    Parameters
+    ----------
+    plant : SOPTD
+        The process (``L > 0``).
+    samples, seed : int
+        Number of Monte Carlo samples of ``(m, zeta_cl, omega_cl)`` and their seed.
+    space, preset : DesignSpace or str, optional
+        The sampled box; ``preset`` is ``"stated"`` (default) or ``"published"``. Give one.
+    pole_types, kp_from : sequence of str
+        Designs to evaluate: pole types x Kp expressions (default 3 x 4 = 12).
+    formulas : {"derived", "printed"}
+        Coefficient-matching variant (docs/method.md §6).
+    pade_order, stability_pade_order : int
+        Design order of the Padé model and the order used for the stability test
+        (default: the design order).
+    shards : int
+        Evaluate the blocks in this many parts one after another; never changes the result.
+    random_state : int
+        Seed of the clustering (k-means restarts, silhouette subsample).
+    stability : {"pade", "exact"}
+        Count a sample as stable by Routh on the Padé loop (default, the paper's convention) or
+        with the exact delay (argument principle, :func:`pidpole_core.analysis.delay.exact_stable`).
+    max_ms, min_pm : float, optional
+        Robustness targets with the true delay: keep only the stabilising samples whose loop
+        has a peak sensitivity ``Ms <= max_ms`` and a phase margin ``Pm >= min_pm`` degrees
+        (docs/method.md §19). The robust controller is the centroid of the kept set, or the
+        kept point nearest it when the centroid misses a target (``robust_source``).
+    progress : callable, optional
+        ``progress(blocks_done, blocks_total)`` after each block.
+    stage : callable, optional
+        ``stage(name)`` as each step of the reduction after the sampling starts (the points'
+        summaries, then the modality check and the measures of each pole type).
+    threads : int
+        Sample this many blocks side by side (the compiled kernel and numpy release the GIL);
+        never changes the result.
+
+    Returns
+    -------
+    DesignResult
+
+    Examples
+    --------
+    >>> from pidpole_core import test_bench
+    >>> res = design(test_bench()["G5"], samples=20000, seed=1, preset="published")
+    >>> doc = res.to_dict()
+    >>> sorted(doc["counts"]) == ["complex", "mixed", "real"]
+    True
+    >>> res.selected["real"] in ("s1", "s2", "s3", "s4")
+    True
+    """
+    config = design_config(
+        plant,
+        samples,
+        seed,
+        space=space,
+        preset=preset,
+        pole_types=pole_types,
+        kp_from=kp_from,
+        formulas=formulas,
+        pade_order=pade_order,
+        stability_pade_order=stability_pade_order,
+        random_state=random_state,
+        stability=stability,
+        max_ms=max_ms,
+        min_pm=min_pm,
+    )
+    return run_design(config, shards, progress, threads=threads, stage=stage)
