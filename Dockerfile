@@ -8,7 +8,8 @@ COPY pidpole_core ./pidpole_core
 COPY services ./services
 COPY api ./api
 COPY workers ./workers
-RUN pip install . && useradd --create-home --uid 10001 pidpole
+COPY pidpole ./pidpole
+RUN pip install ".[service]" && useradd --create-home --uid 10001 pidpole
 USER pidpole
 EXPOSE 8000
 CMD ["pidpole", "serve", "--host", "0.0.0.0", "--port", "8000"]

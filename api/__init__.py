@@ -1,1 +1,2 @@
-"""The HTTP service (FastAPI): ``api.main.create_app``, routes by resource in ``api.routes``."""
+"""The HTTP service (FastAPI): ``pidpole.api.main.create_app``, routes by resource in
+``pidpole.api.routes``."""

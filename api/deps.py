@@ -12,9 +12,9 @@ from fastapi import Depends, HTTPException, Request, status
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from sqlalchemy.orm import Session
 
-from services.db import get_sessionmaker
-from services.dispatch import Dispatcher
-from services.settings import Settings
+from pidpole.services.db import get_sessionmaker
+from pidpole.services.dispatch import Dispatcher
+from pidpole.services.settings import Settings
 
 from .limits import valid_key
 

@@ -17,12 +17,12 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.routing import Match
 from starlette.staticfiles import StaticFiles
 
+from pidpole.services.dispatch import Dispatcher
+from pidpole.services.errors import InvalidRequest, QueueUnavailable, TooManyActive
+from pidpole.services.migrate import upgrade
+from pidpole.services.recovery import Sweeper
+from pidpole.services.settings import Settings, get_settings
 from pidpole_core import __version__
-from services.dispatch import Dispatcher
-from services.errors import InvalidRequest, QueueUnavailable, TooManyActive
-from services.migrate import upgrade
-from services.recovery import Sweeper
-from services.settings import Settings, get_settings
 
 from .limits import HttpDetails, RequestLimits
 from .routes import convert, evaluate, health, identify, jobs, plants, rules, studies, ui
@@ -32,7 +32,7 @@ log = logging.getLogger(__name__)
 
 def make_dispatcher(settings: Settings) -> Dispatcher:
     if settings.embedded:
-        from services.dispatch import EmbeddedDispatcher
+        from pidpole.services.dispatch import EmbeddedDispatcher
 
         return EmbeddedDispatcher(
             settings.database_url,
@@ -40,7 +40,7 @@ def make_dispatcher(settings: Settings) -> Dispatcher:
             settings.heartbeat_interval,
             settings.embedded_threads,
         )
-    from workers.dispatch import CeleryDispatcher
+    from pidpole.workers.dispatch import CeleryDispatcher
 
     return CeleryDispatcher(settings)
 

@@ -9,9 +9,9 @@ from typing import TypeVar, overload
 from fastapi import HTTPException, status
 from sqlalchemy.orm import Session
 
+from pidpole.services.models import Job, Result, Study, StudyResult
+from pidpole.services.queries import public_status
 from pidpole_core._text import short
-from services.models import Job, Result, Study, StudyResult
-from services.queries import public_status
 
 _Row = TypeVar("_Row", Job, Study)
 

@@ -34,9 +34,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # for tests.servic
 import httpx
 import redis
 
-from api.main import create_app
+from pidpole.api.main import create_app
+from pidpole.services.settings import Settings
 from pidpole_core import design, test_bench
-from services.settings import Settings
 from tests.service.helpers import Worker, serve_live, service_env
 
 

@@ -33,8 +33,8 @@ def _service_walls(plants, samples: int, redis_url: str) -> dict[int, float]:
     import httpx
     import redis
 
-    from api.main import create_app
-    from services.settings import Settings
+    from pidpole.api.main import create_app
+    from pidpole.services.settings import Settings
     from tests.service.helpers import Worker, serve_live, service_env
 
     tmp = Path(tempfile.mkdtemp(prefix="pidpole-bench-study-"))

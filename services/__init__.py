@@ -1,3 +1,3 @@
 """The service layer, shared by the API and the workers: settings, database models and
 migrations, the job and study lifecycle, the steps that compute, their dispatch, and the
-``pidpole`` command with its service commands (``services.cli``)."""
+``pidpole`` command with its service commands (``pidpole.services.cli``)."""

@@ -44,7 +44,7 @@ class Dispatcher(Protocol):
 
     def prepare(self, units: Sequence[Unit]) -> dict[Unit, str]:
         r"""New task ids for ``units``, announced to the executor; the caller stores them
-        (:func:`services.units.add_dispatch_rows`) in its transaction, commits, then
+        (:func:`pidpole.services.units.add_dispatch_rows`) in its transaction, commits, then
         :meth:`send`\ s them (or :meth:`forget`\ s them when the commit fails)."""
         ...
 
@@ -88,7 +88,8 @@ class Dispatcher(Protocol):
 
 
 class BaseDispatcher:
-    """The shared part: each unit's task id is stored (:func:`services.units.record_dispatch`)
+    """The shared part: each unit's task id is stored
+    (:func:`pidpole.services.units.record_dispatch`)
     before its message is sent; subclasses send (:meth:`_send`)."""
 
     kind = "base"

@@ -1,7 +1,7 @@
 """A job's lifecycle in the database: create (with its shards), start, fail, cancel.
 
-The steps that compute are in :mod:`services.steps`; how shard data is stored in
-:mod:`services.storage`.
+The steps that compute are in :mod:`pidpole.services.steps`; how shard data is stored in
+:mod:`pidpole.services.storage`.
 """
 
 from __future__ import annotations

@@ -110,7 +110,8 @@ class Job(Base):
     # is done; stage "summarising" while the shards' summaries run, "final" once claimed
     plan: Mapped[dict | None] = mapped_column(JSON(none_as_null=True), nullable=True)
     reduce_stage: Mapped[str | None] = mapped_column(String(16), nullable=True)
-    # recovery (services.recovery): when work of this job was first found lost since its last
+    # recovery (pidpole.services.recovery): when work of this job was first found lost since its
+    # last
     # progress, and how many units of work were re-dispatched in all
     stalled_since: Mapped[datetime | None] = mapped_column(UTCDateTime(), nullable=True)
     recoveries: Mapped[int] = mapped_column(Integer, default=0, server_default="0")
@@ -193,7 +194,7 @@ class StudyResult(Base):
 class Task(Base):
     """The last dispatch of one unit of work (a shard's sampling or summary, a job's or a
     study's reduction) and the heartbeat of whoever runs it: what the recovery sweep compares
-    with the broker's contents. ``key`` names the unit (:class:`services.units.Unit`)."""
+    with the broker's contents. ``key`` names the unit (:class:`pidpole.services.units.Unit`)."""
 
     __tablename__ = "tasks"
 

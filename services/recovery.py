@@ -1,10 +1,12 @@
 """The recovery sweep: the database says what is unfinished, the executor says what is queued
 or running, and whatever is neither is dispatched again.
 
-Every unit of work is idempotent (:mod:`services.steps`), so dispatching one twice costs time,
+Every unit of work is idempotent (:mod:`pidpole.services.steps`), so dispatching one twice costs
+time,
 never a wrong or duplicated result. A sweep:
 
-1. takes the executor's :class:`~services.dispatch.Census` (the task ids in the broker's queues
+1. takes the executor's :class:`~pidpole.services.dispatch.Census` (the task ids in the broker's
+queues
    and those delivered to workers; ``None`` when the broker does not answer: then it does
    nothing);
 2. lists the units each active job and study still needs, from the database alone: shards not

@@ -1,6 +1,6 @@
 """One submission path for jobs and studies: limits, insert, commit, dispatch.
 
-Errors are typed (:mod:`services.errors`): the API maps them to 422, 429 and 503.
+Errors are typed (:mod:`pidpole.services.errors`): the API maps them to 422, 429 and 503.
 """
 
 from __future__ import annotations

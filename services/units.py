@@ -4,7 +4,8 @@ A unit is one idempotent step of a job or a study: a shard's sampling (``shard``
 part of the reduction (``summary``), a job's reduction (``reduce``, planning or finishing) or a
 study's reduction (``study``). Before a message is sent for a unit, :func:`record_dispatch`
 stores its task id in the ``tasks`` table; while a unit runs, :func:`heartbeat` refreshes its
-``heartbeat_at``. The recovery sweep (:mod:`services.recovery`) compares these rows with what
+``heartbeat_at``. The recovery sweep (:mod:`pidpole.services.recovery`) compares these rows with
+what
 the broker holds to find work that is neither queued nor running.
 """
 

@@ -1,2 +1,2 @@
-"""Celery workers: the application and its tasks (``workers.celery_app``) and the dispatcher
-that sends them (``workers.dispatch``)."""
+"""Celery workers: the application and its tasks (``pidpole.workers.celery_app``) and the dispatcher
+that sends them (``pidpole.workers.dispatch``)."""

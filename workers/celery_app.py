@@ -3,7 +3,8 @@
 Delivery is at-least-once (``acks_late``, ``reject_on_worker_lost``, prefetch 1) and every step
 is idempotent, so a redelivery never duplicates points or results. A step retries through a
 database or broker outage with capped, jittered backoff for up to ``outage_tolerance`` seconds,
-then gives up; every worker's main process runs the recovery sweep (:mod:`services.recovery`),
+then gives up; every worker's main process runs the recovery sweep
+(:mod:`pidpole.services.recovery`),
 which dispatches again what was given up, lost by the broker or held by a dead worker.
 """
 
@@ -19,12 +20,12 @@ from celery.signals import worker_process_init
 from kombu import Exchange, Queue
 from kombu.exceptions import OperationalError as BrokerError
 
-from services import db
-from services.errors import TRANSIENT as DATABASE_TRANSIENT
-from services.recovery import Sweeper
-from services.settings import Settings, get_settings
-from services.steps import run_unit
-from services.units import Kind, Unit
+from pidpole.services import db
+from pidpole.services.errors import TRANSIENT as DATABASE_TRANSIENT
+from pidpole.services.recovery import Sweeper
+from pidpole.services.settings import Settings, get_settings
+from pidpole.services.steps import run_unit
+from pidpole.services.units import Kind, Unit
 
 from .dispatch import (
     REDUCE_TASK,

@@ -6,9 +6,9 @@ from __future__ import annotations
 import json
 from typing import TYPE_CHECKING, Any, cast
 
-from services.dispatch import BaseDispatcher, Census
-from services.settings import Settings
-from services.units import Unit
+from pidpole.services.dispatch import BaseDispatcher, Census
+from pidpole.services.settings import Settings
+from pidpole.services.units import Unit
 
 if TYPE_CHECKING:
     from celery import Celery

@@ -6,9 +6,9 @@ from typing import Any
 
 from fastapi import APIRouter
 
+from pidpole.services.schemas import ConvertIn
 from pidpole_core.implement.forms import convert
 from pidpole_core.serialize import jsonable
-from services.schemas import ConvertIn
 
 from ..deps import AUTH_RESPONSES, BUSY_RESPONSES, ComputeSlot, OwnerDep
 from ..queries import unprocessable

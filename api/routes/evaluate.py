@@ -6,10 +6,10 @@ from typing import Any
 
 from fastapi import APIRouter
 
+from pidpole.services.schemas import EvaluateIn
 from pidpole_core import evaluate
 from pidpole_core.implement.forms import filter_time
 from pidpole_core.serialize import jsonable
-from services.schemas import EvaluateIn
 
 from ..deps import AUTH_RESPONSES, BUSY_RESPONSES, ComputeSlot, OwnerDep
 from ..queries import unprocessable

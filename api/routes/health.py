@@ -5,7 +5,7 @@ from __future__ import annotations
 from fastapi import APIRouter
 from fastapi.responses import JSONResponse
 
-from services.migrate import schema_state
+from pidpole.services.migrate import schema_state
 
 from ..deps import DispatcherDep, SettingsDep
 

@@ -10,9 +10,9 @@ from fastapi import APIRouter, HTTPException, Query, Request, status
 from pydantic import ValidationError
 from starlette.concurrency import run_in_threadpool
 
+from pidpole.services.schemas import IdentificationOut, IdentifyIn
 from pidpole_core.plants.identification import identify, parse_csv
 from pidpole_core.serialize import jsonable
-from services.schemas import IdentificationOut, IdentifyIn
 
 from ..deps import AUTH_RESPONSES, BUSY_RESPONSES, ComputeSlot, OwnerDep, SettingsDep
 from ..queries import unprocessable

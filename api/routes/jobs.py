@@ -11,12 +11,10 @@ from fastapi import APIRouter, HTTPException, Query, Response, status
 from fastapi.responses import PlainTextResponse
 from sqlalchemy.orm import Session
 
-from pidpole_core.serialize import jsonable
-from pidpole_core.tuning.pipeline import POINT_COLUMNS
-from services.jobs import cancel_job
-from services.models import Job
-from services.queries import owned_by, page, public_status, status_filter
-from services.schemas import (
+from pidpole.services.jobs import cancel_job
+from pidpole.services.models import Job
+from pidpole.services.queries import owned_by, page, public_status, status_filter
+from pidpole.services.schemas import (
     JobIn,
     JobOut,
     JobPage,
@@ -26,8 +24,10 @@ from services.schemas import (
     ResultOut,
     Status,
 )
-from services.storage import job_points_page
-from services.submission import submit_job as submit
+from pidpole.services.storage import job_points_page
+from pidpole.services.submission import submit_job as submit
+from pidpole_core.serialize import jsonable
+from pidpole_core.tuning.pipeline import POINT_COLUMNS
 
 from ..deps import (
     AUTH_RESPONSES,

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from fastapi import APIRouter
 
+from pidpole.services.schemas import PlantOut
 from pidpole_core import test_bench
-from services.schemas import PlantOut
 
 from ..deps import AUTH_RESPONSES, OwnerDep
 

@@ -6,9 +6,9 @@ from typing import Any
 
 from fastapi import APIRouter
 
+from pidpole.services.schemas import RulesFitIn
 from pidpole_core.serialize import jsonable
 from pidpole_core.studies.rules import rules_document
-from services.schemas import RulesFitIn
 
 from ..deps import AUTH_RESPONSES, BUSY_RESPONSES, ComputeSlot, OwnerDep
 from ..queries import unprocessable

@@ -8,11 +8,11 @@ from fastapi import APIRouter, HTTPException, Query, Response, status
 from fastapi.responses import HTMLResponse
 from sqlalchemy.orm import Session
 
-from services.models import Study
-from services.queries import owned_by, page, public_status, status_filter
-from services.schemas import Progress, Status, StudyIn, StudyOut, StudyPage, StudyResultOut
-from services.studies import cancel_study
-from services.submission import submit_study as submit
+from pidpole.services.models import Study
+from pidpole.services.queries import owned_by, page, public_status, status_filter
+from pidpole.services.schemas import Progress, Status, StudyIn, StudyOut, StudyPage, StudyResultOut
+from pidpole.services.studies import cancel_study
+from pidpole.services.submission import submit_study as submit
 
 from ..deps import AUTH_RESPONSES, DispatcherDep, OwnerDep, SessionDep, SettingsDep
 from ..queries import MAX_OFFSET, get_owned, require_succeeded

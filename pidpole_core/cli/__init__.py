@@ -3,8 +3,9 @@ identify|reduce|convert``.
 
 Errors in the arguments exit with status 2 and one line on stderr; ``--json`` prints one
 JSON document on stdout; long runs show a progress bar on stderr when it is a terminal.
-The service layer (``services.cli``) extends :func:`build_parser` with ``serve``, ``worker``
-and ``migrate``; the installed ``pidpole`` command is that extended parser.
+:func:`main` is the installed ``pidpole`` command. Other packages add commands through the
+``pidpole.commands`` entry points (a function taking the subcommand group): the service
+registers ``serve``, ``worker`` and ``migrate`` that way, so the core imports none of it.
 
 One module per command group (:mod:`.design`, :mod:`.evaluate`, :mod:`.study`,
 :mod:`.identify`, :mod:`.convert`); argument
@@ -21,11 +22,17 @@ from typing import Any
 from . import convert, design, evaluate, identify, study
 from ._args import Parser, UsageError, flag_names
 
-__all__ = ["UsageError", "build_parser", "main", "run"]
+__all__ = ["COMMAND_GROUP", "UsageError", "build_parser", "main", "run"]
+
+#: entry-point group of commands that other packages add (``pidpole.services`` and the others)
+COMMAND_GROUP = "pidpole.commands"
+#: the order the service's commands are listed in; any others follow by name
+_ORDER = ("serve", "worker", "migrate")
 
 
-def build_parser() -> tuple[argparse.ArgumentParser, Any]:
-    """The parser and its subcommand group (to which other layers add their commands)."""
+def build_parser(plugins: bool = True) -> tuple[argparse.ArgumentParser, Any]:
+    """The parser and its subcommand group, with the commands of the ``pidpole.commands``
+    entry points when ``plugins``."""
     parser = Parser(
         prog="pidpole",
         description="Robust PID tuning for SOPTD processes by dominant pole placement.",
@@ -37,7 +44,24 @@ def build_parser() -> tuple[argparse.ArgumentParser, Any]:
     study.add_commands(sub)
     identify.add_commands(sub)
     convert.add_commands(sub)
+    if plugins:
+        _add_plugin_commands(sub)
     return parser, sub
+
+
+def _add_plugin_commands(sub: Any) -> None:
+    from importlib.metadata import entry_points
+
+    found = sorted(
+        entry_points(group=COMMAND_GROUP),
+        key=lambda ep: (_ORDER.index(ep.name) if ep.name in _ORDER else len(_ORDER), ep.name),
+    )
+    for ep in found:
+        try:
+            add = ep.load()
+        except ImportError:  # an installation without that package's dependencies
+            continue
+        add(sub)
 
 
 def run(parser: argparse.ArgumentParser, argv: Sequence[str] | None = None) -> int:
@@ -59,5 +83,5 @@ def run(parser: argparse.ArgumentParser, argv: Sequence[str] | None = None) -> i
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """The numerics' commands only (``python -m pidpole_core.cli``)."""
+    """The ``pidpole`` command (also ``python -m pidpole_core.cli``)."""
     return run(build_parser()[0], argv)

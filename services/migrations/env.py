@@ -1,10 +1,10 @@
-"""Alembic environment: the URL comes from the config built in services.migrate."""
+"""Alembic environment: the URL comes from the config built in pidpole.services.migrate."""
 
 from alembic import context
 from sqlalchemy import engine_from_config, pool
 
-from services.db import normalise_url
-from services.models import Base
+from pidpole.services.db import normalise_url
+from pidpole.services.models import Base
 
 config = context.config
 target_metadata = Base.metadata

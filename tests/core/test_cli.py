@@ -11,7 +11,7 @@ import pytest
 from pidpole_core import design, test_bench
 from tests.helpers import DESIGN_KEYS, ROBUST_KEYS
 
-PIDPOLE = shutil.which("pidpole") or f"{sys.executable} -m services.cli"
+PIDPOLE = shutil.which("pidpole") or f"{sys.executable} -m pidpole_core.cli"
 
 
 def run(*args, env=None):

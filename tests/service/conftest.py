@@ -53,7 +53,7 @@ def pg_url():
     with engine.connect() as conn:
         conn.execute(text(f'CREATE DATABASE "{name}"'))
     yield admin.set(database=name).render_as_string(hide_password=False)
-    from services.db import dispose_engines
+    from pidpole.services.db import dispose_engines
 
     dispose_engines()  # close pooled connections before dropping
     with engine.connect() as conn:
@@ -124,7 +124,7 @@ def fresh_database(base: str):
     try:
         yield admin.set(database=name).render_as_string(hide_password=False)
     finally:
-        from services.db import dispose_engines
+        from pidpole.services.db import dispose_engines
 
         dispose_engines()
         with engine.connect() as conn:

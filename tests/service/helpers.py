@@ -15,7 +15,7 @@ import time
 from contextlib import closing
 from pathlib import Path
 
-PIDPOLE = [sys.executable, "-m", "services.cli"]
+PIDPOLE = [sys.executable, "-m", "pidpole_core.cli"]
 
 
 def free_port() -> int:

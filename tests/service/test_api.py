@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 
-from api.main import create_app
+from pidpole.api.main import create_app
+from pidpole.services.settings import Settings
 from pidpole_core import design, test_bench
 from pidpole_core.serialize import jsonable
-from services.settings import Settings
 
 from .helpers import wait_finished
 
@@ -60,7 +60,7 @@ def test_job_lifecycle_and_identical_result(database_url):
         [
             sys.executable,
             "-m",
-            "services.cli",
+            "pidpole_core.cli",
             "design",
             "--plant",
             "G5",
@@ -229,8 +229,8 @@ def test_unfinished_jobs_resume_after_a_restart(sqlite_url):
 
 
 def test_clients_see_only_the_documented_statuses(sqlite_url):
-    from services.db import session_scope
-    from services.models import Job
+    from pidpole.services.db import session_scope
+    from pidpole.services.models import Job
 
     with client_for(sqlite_url) as c:
         jid = c.post("/v1/jobs", json=SMALL).json()["id"]
@@ -245,12 +245,12 @@ def test_clients_see_only_the_documented_statuses(sqlite_url):
 
 
 def test_a_job_cancelled_while_its_last_shard_computes_stays_cancelled(sqlite_url, monkeypatch):
-    import services.jobs as jobs
-    import services.steps as steps
-    from services.db import session_scope
-    from services.migrate import upgrade
-    from services.models import Job
-    from services.schemas import JobIn
+    import pidpole.services.jobs as jobs
+    import pidpole.services.steps as steps
+    from pidpole.services.db import session_scope
+    from pidpole.services.migrate import upgrade
+    from pidpole.services.models import Job
+    from pidpole.services.schemas import JobIn
 
     upgrade(sqlite_url)
     with session_scope(sqlite_url) as s:
@@ -284,13 +284,13 @@ def test_reduction_steps_by_hand_redeliveries_and_the_multimodal_fallback(
     asks for the next step again, nothing is stored twice, and the result equals the CLI's.
     G7's complex set is multimodal once the silhouette threshold is 0.6 (its k = 2 score is
     ~0.65): the final step then regenerates every point from the stored masks."""
+    import pidpole.services.jobs as jobs
+    import pidpole.services.steps as steps
     import pidpole_core.tuning.centroid as centroid
-    import services.jobs as jobs
-    import services.steps as steps
-    from services.db import session_scope
-    from services.migrate import upgrade
-    from services.models import Job, Result, Shard
-    from services.schemas import JobIn
+    from pidpole.services.db import session_scope
+    from pidpole.services.migrate import upgrade
+    from pidpole.services.models import Job, Result, Shard
+    from pidpole.services.schemas import JobIn
 
     if multimodal:
         monkeypatch.setattr(centroid, "SILHOUETTE_THRESHOLD", 0.6)

@@ -6,12 +6,12 @@ import pytest
 from fastapi.testclient import TestClient
 from sqlalchemy import func, select
 
-from api.main import create_app
+from pidpole.api.main import create_app
+from pidpole.services.db import session_scope
+from pidpole.services.models import Shard
+from pidpole.services.settings import Settings
 from pidpole_core import design, test_bench
 from pidpole_core.serialize import jsonable
-from services.db import session_scope
-from services.models import Shard
-from services.settings import Settings
 
 from .helpers import Worker, service_env, wait_finished
 
@@ -78,7 +78,7 @@ def test_sigkill_of_a_worker_mid_job_loses_and_duplicates_nothing(celery_service
     # the worst moment: it died holding kombu's restore lock (its scan runs every 2 s here)
     import redis
 
-    from workers.celery_app import transport_options
+    from pidpole.workers.celery_app import transport_options
 
     options = transport_options(Settings(**settings))
     held = redis.Redis.from_url(settings["broker_url"]).lock(
@@ -147,7 +147,7 @@ def test_a_worker_that_dies_on_its_own_is_started_again(tmp_path, capsys):
     # while it restores messages; `pidpole worker` starts it again
     import sys
 
-    from services.cli import supervise
+    from pidpole.workers.cli import supervise
 
     marker = tmp_path / "ran"
     script = (
@@ -165,8 +165,9 @@ def test_worker_processes_run_blas_on_one_thread(monkeypatch):
     # the pool's processes are the parallelism: a worker's children get one BLAS thread each
     import os
 
-    import services.cli as cli
-    from services.settings import get_settings
+    import pidpole.workers.cli as cli
+    from pidpole.services.settings import get_settings
+    from pidpole_core.cli import main
 
     names = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
     before = {k: os.environ.pop(k, None) for k in names}
@@ -182,7 +183,7 @@ def test_worker_processes_run_blas_on_one_thread(monkeypatch):
     monkeypatch.setattr(cli, "supervise", fake_supervise)
     get_settings.cache_clear()
     try:
-        assert cli.main(["worker", "--concurrency", "1"]) == 0
+        assert main(["worker", "--concurrency", "1"]) == 0
     finally:
         get_settings.cache_clear()
         for k, v in before.items():

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import yaml
 
-from services.settings import Settings
+from pidpole.services.settings import Settings
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -22,8 +22,8 @@ from schemathesis.specs.openapi.checks import (
     status_code_conformance,
 )
 
-from api.main import create_app
-from services.settings import Settings
+from pidpole.api.main import create_app
+from pidpole.services.settings import Settings
 
 from .helpers import serve_live
 

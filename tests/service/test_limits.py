@@ -16,9 +16,9 @@ from fastapi.testclient import TestClient
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from api.main import create_app
+from pidpole.api.main import create_app
+from pidpole.services.settings import Settings
 from pidpole_core import design, test_bench
-from services.settings import Settings
 
 from .helpers import PIDPOLE, BlackHole, serve_live, service_env, wait_finished
 

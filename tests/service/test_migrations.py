@@ -6,8 +6,8 @@ from typing import Any
 
 from sqlalchemy import create_engine, inspect
 
-from services.db import normalise_url
-from services.migrate import alembic_config, upgrade
+from pidpole.services.db import normalise_url
+from pidpole.services.migrate import alembic_config, upgrade
 
 from .helpers import service_env
 
@@ -58,7 +58,7 @@ def test_upgrade_an_empty_postgresql_database_and_back(pg_url):
 def test_pidpole_migrate_creates_the_sqlite_schema(tmp_path):
     url = f"sqlite:///{tmp_path / 'fresh.db'}"
     out = subprocess.run(
-        [sys.executable, "-m", "services.cli", "migrate"],
+        [sys.executable, "-m", "pidpole_core.cli", "migrate"],
         env=service_env(url),
         capture_output=True,
         text=True,
@@ -80,7 +80,7 @@ def test_models_match_the_migrations(tmp_path):
     from alembic.autogenerate import compare_metadata
     from alembic.migration import MigrationContext
 
-    from services.models import Base
+    from pidpole.services.models import Base
 
     url = f"sqlite:///{tmp_path / 'm.db'}"
     upgrade(url)
@@ -120,12 +120,12 @@ def test_revision_0003_keeps_finished_jobs_and_recomputes_unfinished_ones(tmp_pa
     import numpy as np
     from sqlalchemy import text
 
+    from pidpole.services.db import session_scope
+    from pidpole.services.models import Job, Shard
+    from pidpole.services.storage import load_shards
     from pidpole_core import DesignConfig, test_bench
     from pidpole_core.tuning.pipeline import sample_shard
     from pidpole_core.tuning.sampling import BLOCK_SIZE, PRESETS
-    from services.db import session_scope
-    from services.models import Job, Shard
-    from services.storage import load_shards
 
     url = f"sqlite:///{tmp_path / 'old.db'}"
     upgrade(url, "0002")

@@ -12,15 +12,15 @@ from sqlalchemy import select
 from sqlalchemy.engine import make_url
 from sqlalchemy.exc import OperationalError
 
-from api.main import create_app
+from pidpole.api.main import create_app
+from pidpole.services.db import session_scope
+from pidpole.services.dispatch import Census
+from pidpole.services.models import Job, Task, utcnow
+from pidpole.services.recovery import _Due, _why_lost
+from pidpole.services.settings import Settings
+from pidpole.services.units import Unit
 from pidpole_core import design, test_bench
 from pidpole_core.serialize import jsonable
-from services.db import session_scope
-from services.dispatch import Census
-from services.models import Job, Task, utcnow
-from services.recovery import _Due, _why_lost
-from services.settings import Settings
-from services.units import Unit
 from tests.helpers import require
 
 from .helpers import RedisProcess, TcpProxy, Worker, service_env, wait_finished
@@ -89,7 +89,7 @@ def embedded(url: str, **overrides) -> TestClient:
 
 
 def test_a_transient_database_fault_in_a_step_is_retried_not_fatal(sqlite_url, monkeypatch):
-    import services.steps as steps
+    import pidpole.services.steps as steps
 
     real, faults = steps.sample_shard, list[int]()
 
@@ -110,7 +110,7 @@ def test_a_transient_database_fault_in_a_step_is_retried_not_fatal(sqlite_url, m
 
 
 def test_a_job_that_keeps_losing_its_work_fails_with_the_reason(sqlite_url, monkeypatch):
-    import services.steps as steps
+    import pidpole.services.steps as steps
 
     real = steps.sample_shard
 

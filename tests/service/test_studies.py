@@ -6,9 +6,9 @@ import time
 import pytest
 from fastapi.testclient import TestClient
 
-from api.main import create_app
+from pidpole.api.main import create_app
+from pidpole.services.settings import Settings
 from pidpole_core.studies.runner import study
-from services.settings import Settings
 
 from .helpers import Worker, service_env, wait_finished
 
@@ -129,12 +129,12 @@ def test_cancel_unknown_and_isolation(tmp_path):
 
 
 def test_a_failed_design_fails_the_study_with_the_reason(tmp_path, monkeypatch):
-    import services.steps
+    import pidpole.services.steps
 
     def broken(*_args, **_kwargs):
         raise RuntimeError("disk on fire")
 
-    monkeypatch.setattr(services.steps, "sample_blocks", broken)
+    monkeypatch.setattr(pidpole.services.steps, "sample_blocks", broken)
     with embedded(f"sqlite:///{tmp_path / 'f.db'}") as c:
         st = c.post("/v1/studies", json={"plants": [{"name": "G2"}], "samples": 100}).json()
         done = wait(c, st["id"])
@@ -170,13 +170,13 @@ def test_celery_study_equals_the_in_process_study(celery_study_service, in_proce
 
 
 def test_a_study_left_unreduced_by_a_stopped_process_is_resumed(tmp_path, monkeypatch):
-    import services.studies
+    import pidpole.services.studies
 
     url = f"sqlite:///{tmp_path / 'resume.db'}"
     body = {"plants": [{"name": "G2"}, {"name": "G5"}], "samples": 2000, "robustness_plants": 10,
             "cost": False, "report": False}  # fmt: skip
     # the process "stops" between the last job's success and the study's claim
-    monkeypatch.setattr(services.studies, "after_job", lambda url, job_id: None)
+    monkeypatch.setattr(pidpole.services.studies, "after_job", lambda url, job_id: None)
     with embedded(url) as c:
         st = c.post("/v1/studies", json=body).json()
         deadline = time.time() + 120

@@ -13,8 +13,8 @@ from pathlib import Path
 import httpx
 import pytest
 
-from api.main import create_app
-from services.settings import Settings
+from pidpole.api.main import create_app
+from pidpole.services.settings import Settings
 from tests.helpers import require
 
 from .helpers import serve_live

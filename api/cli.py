@@ -1,0 +1,41 @@
+"""``pidpole serve``: the HTTP service's command, registered with the ``pidpole`` command
+(:mod:`pidpole_core.cli`) through the ``pidpole.commands`` entry points."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Any
+
+__all__ = ["add_commands"]
+
+
+def add_commands(sub: Any) -> None:
+    sv = sub.add_parser(
+        "serve",
+        help="run the HTTP service (embedded jobs without a broker)",
+        description="Serve the REST API. Configuration from PIDPOLE_* variables; "
+        "with PIDPOLE_BROKER_URL unset jobs run in this process.",
+    )
+    sv.add_argument("--host", default="127.0.0.1", help="bind address (127.0.0.1)")
+    sv.add_argument("--port", type=int, default=8000, help="port (8000)")
+    sv.set_defaults(func=_cmd_serve)
+
+
+def _cmd_serve(args: argparse.Namespace) -> int:
+    import uvicorn
+
+    from pidpole.services.cli import safe_url
+    from pidpole.services.settings import get_settings
+
+    from .main import create_app
+
+    settings = get_settings()
+    mode = "embedded (in-process jobs)" if settings.embedded else "Celery workers"
+    print(
+        f"pidpole: serving on http://{args.host}:{args.port} with {mode}, "
+        f"database {safe_url(settings.database_url)}",
+        file=sys.stderr,
+    )
+    uvicorn.run(create_app(settings), host=args.host, port=args.port, log_level="info")
+    return 0
