@@ -48,7 +48,7 @@ def cited_paths(text: str) -> set[str]:
 
 def test_the_citation_finder_sees_paths():
     text = 'see docs/method.md §6 and ``pidpole_core/tuning/pipeline/`` or "scripts/test".'
-    assert cited_paths(text) == {"docs/method.md", "pidpole_core/pipeline", "scripts/test"}
+    assert cited_paths(text) == {"docs/method.md", "pidpole_core/tuning/pipeline", "scripts/test"}
 
 
 def test_every_cited_file_exists():

@@ -27,6 +27,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .._types import FloatArray
+from ..exceptions import OptionError
 from ..plants.plant import SOPTD
 from .lti import realise
 from .measures import PAPER_MEASURES, _horizon, _margins, _sup_abs, pade_loop
@@ -188,9 +189,9 @@ def iso_measures(
     try:
         pid = tuple(float(g) for g in gains)
     except (TypeError, ValueError):
-        raise ValueError("gains must be three numbers (Kp, Ki, Kd)") from None
+        raise OptionError("gains", "must be three numbers (Kp, Ki, Kd)") from None
     if len(pid) != 3 or not all(math.isfinite(g) for g in pid):
-        raise ValueError("gains must be three finite numbers (Kp, Ki, Kd)")
+        raise OptionError("gains", "must be three finite numbers (Kp, Ki, Kd)")
     # thousands of tiny LAPACK calls: BLAS threads only add wake-ups (up to 16 ms an expm
     # on this 2-core machine, against 25 us on one thread)
     with threadpool_limits(1):

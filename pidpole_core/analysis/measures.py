@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 from scipy.integrate import simpson
 
+from ..exceptions import OptionError
 from ..plants.plant import SOPTD
 from .delay import exact_margins
 from .lti import (
@@ -292,15 +293,15 @@ def evaluate(
     try:
         Kp, Ki, Kd = (float(g) for g in gains)
     except (TypeError, ValueError):
-        raise ValueError("gains must be three numbers (Kp, Ki, Kd)") from None
+        raise OptionError("gains", "must be three numbers (Kp, Ki, Kd)") from None
     if not all(math.isfinite(g) for g in (Kp, Ki, Kd)):
-        raise ValueError("gains must be finite")
+        raise OptionError("gains", "must be finite")
     if isinstance(pade_order, bool) or int(pade_order) != pade_order or pade_order < 1:
-        raise ValueError("pade_order must be an integer >= 1")
+        raise OptionError("pade_order", "must be an integer >= 1")
     pade_order = int(pade_order)
     Tf = float(Tf)
     if not (math.isfinite(Tf) and Tf >= 0.0):
-        raise ValueError("Tf must be a finite number >= 0")
+        raise OptionError("Tf", "must be a finite number >= 0")
     loop = pade_loop(plant, (Kp, Ki, Kd), pade_order, Tf)
     delta = loop.delta
     stable = bool(routh_hurwitz(delta, ascending=False)) and Ki * plant.K != 0
@@ -308,7 +309,7 @@ def evaluate(
     m: dict[str, float] = dict.fromkeys(MEASURE_KEYS, math.inf)
     b, c = (float(v) for v in setpoint_weights)
     if not (math.isfinite(b) and math.isfinite(c)):
-        raise ValueError("setpoint_weights must be finite")
+        raise OptionError("setpoint_weights", "must be finite")
     kick = c * Kd if Tf == 0.0 else 0.0  # a filtered derivative has no impulse
     m.update({"Gm": gm, "Pm": pm, "wgc": wgc, "u_kick": kick})
     if stable:

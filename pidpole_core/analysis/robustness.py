@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from .._types import BoolArray, FloatArray
+from ..exceptions import OptionError
 from ..plants.plant import SOPTD
 from ..tuning.matching import _polymul
 from .batch import ISO_MEASURES, iso_measures
@@ -95,12 +96,12 @@ def max_allowable_perturbation(
     """
     Kp, Ki, Kd = (float(g) for g in gains)
     if not all(math.isfinite(g) for g in (Kp, Ki, Kd)):
-        raise ValueError("gains must be finite")
+        raise OptionError("gains", "must be finite")
     steps = [float(d) for d in levels]
     if any(not (0 < d < 1) for d in steps):
         raise ValueError("perturbation levels must lie in (0, 1)")
     if int(n_plants) < 1:
-        raise ValueError("n_plants must be >= 1")
+        raise OptionError("n_plants", "must be >= 1")
     result: dict[str, Any] = {"levels": steps, "n_plants": int(n_plants), "seed": int(seed)}
     fractions: dict[str, list[float]] = {"pade": [], "exact": []}
     for i, d in enumerate(steps):
@@ -131,7 +132,7 @@ def _iso_grid(
     progress: Callable[[int, int], None] | None = None,
 ) -> dict[str, Any]:
     if not (0 < d < 1):
-        raise ValueError("d must lie in (0, 1)")
+        raise OptionError("d", "must lie in (0, 1)")
     total, done = len(pairs) * n * n, 0
     out: dict[str, Any] = {"d": float(d), "n": int(n), "pairs": {}}
     nominal = {"L": plant.L, "T": plant.T, "zeta": plant.zeta}
@@ -187,5 +188,5 @@ def iso_peaks(
     (several times cheaper: no H2 norms, margins or time responses)."""
     peaks = tuple(measures)
     if not peaks or any(m not in ("Ms", "Mt") for m in peaks):
-        raise ValueError("measures must name Ms and/or Mt")
+        raise OptionError("measures", "must name Ms and/or Mt")
     return _iso_grid(plant, gains, d, n, pairs, pade_order, peaks)

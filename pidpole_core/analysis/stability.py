@@ -11,6 +11,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ..exceptions import OptionError
+
 __all__ = ["eigen_stable", "polynomial_roots", "routh_hurwitz"]
 
 
@@ -82,7 +84,7 @@ def routh_hurwitz(coeffs: ArrayLike, *, ascending: bool = True) -> np.ndarray:
     """
     a = np.asarray(coeffs, dtype=float)
     if a.ndim == 0 or a.shape[-1] < 2:
-        raise ValueError("coeffs must have at least two coefficients along the last axis")
+        raise OptionError("coeffs", "must have at least two coefficients along the last axis")
     if not ascending:
         a = a[..., ::-1]
     shape = a.shape[:-1]

@@ -22,6 +22,7 @@ from scipy import linalg
 
 from .._types import FloatArray
 from ..choices import ANTI_WINDUP
+from ..exceptions import OptionError
 from ..plants.plant import SOPTD
 from .lti import impulses_on_grid, realise
 from .measures import PAPER_MEASURES, evaluate, pade_loop
@@ -223,27 +224,27 @@ def responses(
     """
     Kp, Ki, Kd = (float(g) for g in gains)
     if not all(math.isfinite(g) for g in (Kp, Ki, Kd)):
-        raise ValueError("gains must be finite")
+        raise OptionError("gains", "must be finite")
     if plant.L <= 0:
         raise ValueError("responses need a dead time L > 0")
     horizon = float(t_end) if t_end is not None else default_horizon(plant, (Kp, Ki, Kd))
     if not (horizon > 0 and math.isfinite(horizon)):
-        raise ValueError("t_end must be positive and finite")
+        raise OptionError("t_end", "must be positive and finite")
     b, c = (float(v) for v in setpoint_weights)
     if not (math.isfinite(b) and math.isfinite(c)):
-        raise ValueError("setpoint_weights must be finite")
+        raise OptionError("setpoint_weights", "must be finite")
     if anti_windup not in ANTI_WINDUP:
-        raise ValueError(f"anti_windup must be one of {', '.join(ANTI_WINDUP)}")
+        raise OptionError("anti_windup", f"must be one of {', '.join(ANTI_WINDUP)}")
     limits = None
     if u_limits is not None:
         lo, hi = (float(v) for v in u_limits)
         if not (lo <= 0.0 <= hi and lo < hi):
-            raise ValueError("u_limits must satisfy lo <= 0 <= hi (the initial steady state)")
+            raise OptionError("u_limits", "must satisfy lo <= 0 <= hi (the initial steady state)")
         if pade_order is not None:
             raise ValueError("actuator limits are simulated with the exact delay only")
         limits = (lo, hi)
     if tracking_time is not None and not (tracking_time > 0 and math.isfinite(tracking_time)):
-        raise ValueError("tracking_time must be positive")
+        raise OptionError("tracking_time", "must be positive")
     if pade_order is None:
         t, out = _exact_responses(
             plant,

@@ -19,8 +19,9 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
+from ..exceptions import OptionError
 from . import convert, design, evaluate, identify, study
-from ._args import Parser, UsageError, flag_names
+from ._args import Parser, UsageError, flags_of
 
 __all__ = ["COMMAND_GROUP", "UsageError", "build_parser", "main", "run"]
 
@@ -74,8 +75,9 @@ def run(parser: argparse.ArgumentParser, argv: Sequence[str] | None = None) -> i
         args = parser.parse_args(argv)
         status: int = args.func(args)
         return status
-    except UsageError as exc:
-        print(f"pidpole: error: {flag_names(str(exc))}", file=sys.stderr)
+    except (UsageError, OptionError) as exc:
+        error = exc if isinstance(exc, UsageError) else UsageError.of(exc)
+        print(f"pidpole: error: {error.render(flags_of(parser))}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("pidpole: interrupted", file=sys.stderr)

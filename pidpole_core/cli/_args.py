@@ -5,18 +5,42 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import re
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any, NoReturn
 
+from ..choices import DEFAULT_KP_FROM, FORMULAS, POLE_TYPES, PRESET_NAMES, STABILITY_MODES
+from ..exceptions import OptionError
 from ..plants.plant import SOPTD, test_bench
-from ..tuning.matching import FORMULAS, POLE_TYPES
-from ..tuning.pipeline import DEFAULT_KP_FROM, STABILITY_MODES
+from ..tuning.pipeline.config import METHOD_OPTIONS
 from ..tuning.sampling import PRESETS, DesignSpace
 
 
 class UsageError(Exception):
-    """Bad command-line input: reported in one line, exit status 2."""
+    """Bad command-line input: reported in one line, exit status 2.
+
+    ``option`` names the library's parameter the message is about (the message is then what
+    is wrong with it), ``context`` what the line says before it; :meth:`render` names the flag
+    that sets the option.
+    """
+
+    def __init__(self, message: str, option: str | None = None, context: str = "") -> None:
+        super().__init__(message)
+        self.option = option
+        self.context = context
+
+    @classmethod
+    def of(cls, exc: ValueError, context: str = "") -> UsageError:
+        """The library's error as the command line reports it."""
+        if isinstance(exc, OptionError):
+            return cls(exc.problem, exc.option, context)
+        return cls(f"{context}{exc}")
+
+    def render(self, flags: Mapping[str, str]) -> str:
+        """The one line, with the flag of :attr:`option` (from ``flags``, destination -> flag)."""
+        if self.option is None:
+            return str(self)
+        flag = _FLAGS.get(self.option) or flags.get(self.option) or self.option
+        return f"{self.context}{flag} {self}"
 
 
 class Parser(argparse.ArgumentParser):
@@ -74,7 +98,7 @@ def plant_from_args(args: argparse.Namespace) -> SOPTD:
     try:
         return SOPTD(**explicit)
     except ValueError as exc:
-        raise UsageError(f"invalid plant: {flag_names(str(exc))}") from None
+        raise UsageError.of(exc, "invalid plant: ") from None
 
 
 def count(text: str) -> int:
@@ -96,25 +120,24 @@ def count(text: str) -> int:
     return int(value)
 
 
-#: the library's parameter names and the flags that set them
-_FLAGS = {
-    "samples": "--samples", "seed": "--seed", "pade_order": "--pade-order",
-    "stability_pade_order": "--stability-pade-order", "pole_types": "--pole-types",
-    "kp_from": "--kp-from", "formulas": "--formulas", "shards": "--shards",
-    "threads": "--threads", "robustness_plants": "--robustness-plants", "n_plants": "--plants",
-    "max_ms": "--max-ms", "min_pm": "--min-pm", "random_state": "--random-state",
-    "zeta": "--zeta-ol", "K": "--K", "T": "--T", "L": "--L",
-}  # fmt: skip
+#: the library's parameters whose flag is not the parameter with dashes (``pade_order`` is
+#: set by ``--pade-order``: :func:`flags_of` reads those off the parser)
+_FLAGS = {"zeta": "--zeta-ol", "n_plants": "--plants"}
 
 
-def flag_names(message: str) -> str:
-    """A library message in the user's terms: a parameter it names at the start of a clause
-    (``pade_order must be >= 1``) becomes the flag (``--pade-order must be >= 1``)."""
-    return re.sub(
-        r"(^|[:;,(] )([A-Za-z_]+)(?= (?:must|should|is|are|needs|has)\b|: )",
-        lambda m: m.group(1) + _FLAGS.get(m.group(2), m.group(2)),
-        message,
-    )
+def flags_of(parser: argparse.ArgumentParser) -> dict[str, str]:
+    """Each destination of ``parser`` and of its subcommands, and the long flag that sets it."""
+    out: dict[str, str] = {}
+    stack = [parser]
+    while stack:
+        p = stack.pop()
+        for action in p._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                stack.extend(action.choices.values())
+            longs = [o for o in action.option_strings if o.startswith("--")]
+            if longs:
+                out.setdefault(action.dest, longs[0])
+    return out
 
 
 def _plant_from_model(path: str) -> SOPTD:
@@ -145,7 +168,7 @@ def add_sampling_arguments(
     """--samples, --seed, --preset and --pole-types, shared by design and study."""
     g.add_argument("--samples", type=count, default=100_000, help=samples_help)
     g.add_argument("--seed", type=count, default=0, help="random seed (0)")
-    g.add_argument("--preset", choices=sorted(PRESETS), default=preset, help=preset_help)
+    g.add_argument("--preset", choices=PRESET_NAMES, default=preset, help=preset_help)
     g.add_argument(
         "--pole-types",
         type=csv_list,
@@ -239,24 +262,18 @@ def space_from_args(args: argparse.Namespace) -> DesignSpace:
             omega_cl=_range("omega-cl")(args.omega_cl) if args.omega_cl else base.omega_cl,
         )
     except ValueError as exc:
-        raise UsageError(str(exc)) from None
+        raise UsageError.of(exc) from None
 
 
 def design_options(args: argparse.Namespace) -> dict[str, Any]:
-    """The keyword arguments of :func:`pidpole_core.design` the design arguments give."""
+    """The keyword arguments of :func:`pidpole_core.design` the design arguments give: the
+    box, the method's options (:data:`~pidpole_core.tuning.pipeline.config.METHOD_OPTIONS`, one
+    flag each) and how to run it."""
     return {
         "space": space_from_args(args),
-        "pole_types": args.pole_types,
-        "kp_from": args.kp_from,
-        "formulas": args.formulas,
-        "pade_order": args.pade_order,
-        "stability_pade_order": args.stability_pade_order,
+        **{name: getattr(args, name) for name in METHOD_OPTIONS},
         "shards": args.shards,
         "threads": args.threads,
-        "random_state": args.random_state,
-        "stability": args.stability,
-        "max_ms": args.max_ms,
-        "min_pm": args.min_pm,
     }
 
 

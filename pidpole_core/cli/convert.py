@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from ..implement.forms import DISCRETIZATIONS, convert
+from ..choices import DISCRETIZATIONS, TIME_UNITS
+from ..implement.forms import convert
 from ._args import UsageError, add_gains_argument, gains_from_args
 from ._output import fmt, print_json
 
@@ -29,7 +30,7 @@ def add_commands(sub: Any) -> None:
         default="tustin",
         help="s -> z by tustin (default), backward or forward Euler",
     )
-    c.add_argument("--units", choices=("s", "min"), default="s", help="report Ti, Td, Tf in s/min")
+    c.add_argument("--units", choices=TIME_UNITS, default="s", help="report Ti, Td, Tf in s/min")
     c.add_argument(
         "--proportional-band", action="store_true", help="also give PB = 100/Kc (percent)"
     )
@@ -52,7 +53,7 @@ def cmd_convert(args: argparse.Namespace) -> int:
             proportional_band=args.proportional_band,
         )
     except ValueError as exc:
-        raise UsageError(str(exc)) from None
+        raise UsageError.of(exc) from None
     if args.json:
         print_json(doc)
         return 0

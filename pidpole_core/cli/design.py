@@ -121,7 +121,7 @@ def run_design(args: argparse.Namespace, plant: SOPTD) -> DesignResult:
             plant, args.samples, args.seed, progress=advance(bars[0]), stage=stage, **options
         )
     except ValueError as exc:
-        raise UsageError(str(exc)) from None
+        raise UsageError.of(exc) from None
     finally:
         if bars[-1] is not None:
             bars[-1].close()
@@ -280,7 +280,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
                     tracking_time=args.tracking_time,
                 )
             except ValueError as exc:
-                raise UsageError(str(exc)) from None
+                raise UsageError.of(exc) from None
         elif args.kind == "pole-zero":
             fig = plot_pole_zero(plant, gains)
         else:

@@ -80,7 +80,7 @@ def cmd_metrics(args: argparse.Namespace) -> int:
             setpoint_weights=tuple(args.setpoint_weights),
         )
     except ValueError as exc:
-        raise UsageError(str(exc)) from None
+        raise UsageError.of(exc) from None
     doc = ev.to_dict()
     if args.json:
         print_json(doc)
@@ -129,7 +129,7 @@ def cmd_robustness(args: argparse.Namespace) -> int:
             plant, gains, n_plants=args.plants, seed=args.seed, pade_order=args.pade_order
         )
     except ValueError as exc:
-        raise UsageError(str(exc)) from None
+        raise UsageError.of(exc) from None
     if args.iso:
         bar = progress_bar(args, "iso-performance grids", "point")
         try:

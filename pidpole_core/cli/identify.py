@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     from ..plants.identification import Identification
 
+from ..choices import STRUCTURES
 from ..plants.halfrule import half_rule
 from ._args import UsageError, add_output_arguments
 from ._output import fmt, print_json
@@ -29,7 +30,7 @@ def add_commands(sub: Any) -> None:
     i.add_argument("--output", default="y", metavar="COL", help="output column (y)")
     i.add_argument(
         "--structure",
-        choices=("auto", "overdamped", "underdamped"),
+        choices=STRUCTURES,
         default="auto",
         help="two real lags, an underdamped pair, or the better of both (auto)",
     )
@@ -80,7 +81,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
     except OSError as exc:
         raise UsageError(f"{args.data}: {exc.strerror or exc}") from None
     except ValueError as exc:
-        raise UsageError(f"{args.data}: {exc}") from None
+        raise UsageError.of(exc, f"{args.data}: ") from None
     if args.plot:
         from ..figures import FORMATS
 
@@ -89,7 +90,7 @@ def cmd_identify(args: argparse.Namespace) -> int:
     try:
         res = identify(t, u, y, structure=args.structure)
     except ValueError as exc:
-        raise UsageError(f"{args.data}: {exc}") from None
+        raise UsageError.of(exc, f"{args.data}: ") from None
     if args.plot:
         from ..figures import plot_identification, save
 
@@ -111,7 +112,7 @@ def cmd_reduce(args: argparse.Namespace) -> int:
     try:
         res = half_rule((args.num, args.den), args.delay)
     except ValueError as exc:
-        raise UsageError(str(exc)) from None
+        raise UsageError.of(exc) from None
     if args.json:
         print_json(res.to_dict())
         return 0

@@ -152,7 +152,7 @@ def cmd_study(args: argparse.Namespace) -> int:
             step("report")
             path = write_report(result, args.report)
     except ValueError as exc:
-        raise UsageError(str(exc)) from None
+        raise UsageError.of(exc) from None
     finally:
         if bar is not None:
             bar.close()
@@ -235,7 +235,7 @@ def cmd_rule(args: argparse.Namespace) -> int:
                 args.pole_type, args.samples, args.seed, step, scaling=args.scaling
             )
         except ValueError as exc:
-            raise UsageError(str(exc)) from None
+            raise UsageError.of(exc) from None
         finally:
             if bar is not None:
                 bar.close()
@@ -288,7 +288,7 @@ def cmd_fit_rules(args: argparse.Namespace) -> int:
     except OSError as exc:
         raise UsageError(f"--designs {args.designs}: {exc.strerror or exc}") from None
     except ValueError as exc:
-        raise UsageError(f"--designs {args.designs}: {exc}") from None
+        raise UsageError.of(exc, f"--designs {args.designs}: ") from None
     if args.json:
         print_json(doc)
         return 0

@@ -21,6 +21,9 @@ from typing import Any
 
 import numpy as np
 
+from ..choices import DISCRETIZATIONS, TIME_UNITS
+from ..exceptions import OptionError
+
 __all__ = [
     "DISCRETIZATIONS",
     "convert",
@@ -33,9 +36,8 @@ __all__ = [
     "to_standard",
 ]
 
-DISCRETIZATIONS = ("tustin", "backward", "forward")
 #: seconds per time unit of the reported times
-_UNITS = {"s": 1.0, "min": 60.0}
+_UNITS = dict(zip(TIME_UNITS, (1.0, 60.0), strict=True))
 
 
 def to_standard(Kp: float, Ki: float, Kd: float) -> tuple[float, float, float]:
@@ -66,19 +68,19 @@ def filter_time(Kp: float, Kd: float, N: float | None = None, Tf: float | None =
         raise ValueError("give the filter as N or as Tf, not both")
     if N is not None:
         if not N > 0:
-            raise ValueError("N must be > 0")
+            raise OptionError("N", "must be > 0")
         if Kp == 0 or Kd / Kp <= 0:
             raise ValueError("a filter given as N needs Td = Kd/Kp > 0")
         return Kd / Kp / N
     if Tf is not None and not (math.isfinite(Tf) and Tf >= 0):
-        raise ValueError("Tf must be a finite number >= 0")
+        raise OptionError("Tf", "must be a finite number >= 0")
     return float(Tf or 0.0)
 
 
 def from_standard(Kc: float, Ti: float, Td: float) -> tuple[float, float, float]:
     """``(Kp, Ki, Kd)`` of a standard-form PID (``Ti = inf``: no integral action)."""
     if Ti == 0:
-        raise ValueError("Ti must be non-zero")
+        raise OptionError("Ti", "must be non-zero")
     return float(Kc), (Kc / Ti if math.isfinite(Ti) else 0.0), Kc * Td
 
 
@@ -132,9 +134,9 @@ def discretize(
     ([1.05, -1.0, 0.0], [1.0, -1.0, 0.0])
     """
     if method not in DISCRETIZATIONS:
-        raise ValueError(f"method must be one of {', '.join(DISCRETIZATIONS)}, got {method!r}")
+        raise OptionError("method", f"must be one of {', '.join(DISCRETIZATIONS)}, got {method!r}")
     if not (Ts > 0 and math.isfinite(Ts)):
-        raise ValueError("Ts must be a positive sample time")
+        raise OptionError("Ts", "must be a positive sample time")
     if method == "forward" and Tf == 0 and Kd != 0:
         raise ValueError("forward Euler of an unfiltered derivative is not causal: give a filter")
     num, den = _filtered_tf(Kp, Ki, Kd, Tf)
@@ -201,7 +203,7 @@ def convert(
     if not all(math.isfinite(float(v)) for v in values):
         raise ValueError("gains, N, Tf and Ts must be finite")
     if units not in _UNITS:
-        raise ValueError(f"units must be one of {', '.join(_UNITS)}, got {units!r}")
+        raise OptionError("units", f"must be one of {', '.join(_UNITS)}, got {units!r}")
     scale = _UNITS[units]
     Kc, Ti, Td = to_standard(Kp, Ki, Kd)
     standard: dict[str, float] = {"Kc": Kc, "Ti": Ti / scale, "Td": Td / scale}

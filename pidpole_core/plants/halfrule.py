@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from ..exceptions import OptionError
 from .plant import SOPTD
 
 __all__ = ["HalfRule", "half_rule"]
@@ -76,7 +77,7 @@ def half_rule(sys: Any, delay: float = 0.0) -> HalfRule:
     den = np.trim_zeros(den, "f")
     delay = float(delay)
     if not (math.isfinite(delay) and delay >= 0):
-        raise ValueError("delay must be a finite number >= 0")
+        raise OptionError("delay", "must be a finite number >= 0")
     if num.size == 0 or den.size == 0:
         raise ValueError("the numerator and denominator must be non-zero")
     if num.size > den.size:

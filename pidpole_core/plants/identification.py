@@ -33,6 +33,8 @@ from numpy.typing import ArrayLike
 from scipy.optimize import least_squares
 
 from .._text import short
+from ..choices import STRUCTURES
+from ..exceptions import OptionError
 from .plant import SOPTD
 
 __all__ = ["Identification", "identify", "parse_csv", "read_csv", "simulate", "step_response"]
@@ -377,8 +379,8 @@ def identify(
     >>> round(res.plant.dc_gain, 4), round(res.plant.L, 4), res.structure
     (2.0, 0.5, 'overdamped')
     """
-    if structure not in ("auto", "overdamped", "underdamped"):
-        raise ValueError("structure must be auto, overdamped or underdamped")
+    if structure not in STRUCTURES:
+        raise OptionError("structure", f"must be one of {', '.join(STRUCTURES)}; got {structure!r}")
     ta, ua, ya = _check_data(t, u, y)
     try:
         with np.errstate(all="ignore"):

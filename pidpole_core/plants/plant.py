@@ -18,6 +18,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .._types import ComplexArray, FloatArray
+from ..exceptions import OptionError
 
 if TYPE_CHECKING:
     import control
@@ -29,9 +30,9 @@ def _check_finite(name: str, value: float) -> float:
     try:
         value = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a real number, got {value!r}") from None
+        raise OptionError(name, f"must be a real number, got {value!r}") from None
     if not math.isfinite(value):
-        raise ValueError(f"{name} must be finite, got {value!r}")
+        raise OptionError(name, f"must be finite, got {value!r}")
     return value
 
 
@@ -76,13 +77,13 @@ class SOPTD:
         T = _check_finite("T", self.T)
         zeta = _check_finite("zeta", self.zeta)
         if K == 0.0:
-            raise ValueError("K must be non-zero")
+            raise OptionError("K", "must be non-zero")
         if L < 0.0:
-            raise ValueError(f"L must be >= 0, got {L}")
+            raise OptionError("L", f"must be >= 0, got {L}")
         if T <= 0.0:
-            raise ValueError(f"T must be > 0, got {T}")
+            raise OptionError("T", f"must be > 0, got {T}")
         if zeta <= 0.0:
-            raise ValueError(f"zeta must be > 0, got {zeta}")
+            raise OptionError("zeta", f"must be > 0, got {zeta}")
         object.__setattr__(self, "K", K)
         object.__setattr__(self, "L", L)
         object.__setattr__(self, "T", T)

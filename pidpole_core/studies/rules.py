@@ -32,6 +32,7 @@ from numpy.typing import ArrayLike
 
 from ..analysis.measures import evaluate
 from ..choices import SCALINGS, TERM_CHOICES
+from ..exceptions import OptionError
 from ..plants.plant import SOPTD, test_bench
 from ..tuning.pipeline import design
 
@@ -84,7 +85,7 @@ def scaled_label(gain: str, scaling: str) -> str:
 def term_sets(gain: str, choice: str = "auto") -> tuple[tuple[str, ...], ...]:
     """The candidate term sets of ``gain`` for a ``choice`` of :data:`TERM_CHOICES`."""
     if choice not in TERM_CHOICES:
-        raise ValueError(f"terms must be one of {', '.join(TERM_CHOICES)}, got {choice!r}")
+        raise OptionError("terms", f"must be one of {', '.join(TERM_CHOICES)}, got {choice!r}")
     stated = STATED[gain]
     if choice == "auto":
         return CANDIDATES[gain]
@@ -107,7 +108,7 @@ def scale_factor(gain: str, plant: SOPTD, scaling: str) -> float:
     if scaling == "dc_gain":
         kdc = plant.dc_gain
         return {"Kp": kdc, "Ki": kdc * plant.T, "Kd": kdc / plant.T}[gain]
-    raise ValueError(f"scaling must be one of {', '.join(SCALINGS)}, got {scaling!r}")
+    raise OptionError("scaling", f"must be one of {', '.join(SCALINGS)}, got {scaling!r}")
 
 
 @dataclass(frozen=True)
@@ -221,7 +222,7 @@ def fit_tuning_rules(
     R^2 among ``candidates`` (default: those ``terms`` names, :func:`term_sets`) with residual
     degrees of freedom left, fitted on the ``scaling`` of the gains."""
     if scaling not in SCALINGS:
-        raise ValueError(f"scaling must be one of {', '.join(SCALINGS)}, got {scaling!r}")
+        raise OptionError("scaling", f"must be one of {', '.join(SCALINGS)}, got {scaling!r}")
     if candidates is None:
         candidates = {gain: term_sets(gain, terms) for gain in STATED}
     x = np.array([p.L / p.T for p, _ in designs])

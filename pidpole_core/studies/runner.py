@@ -25,6 +25,7 @@ import numpy as np
 
 from ..analysis.measures import PAPER_MEASURES
 from ..analysis.robustness import DEFAULT_LEVELS, max_allowable_perturbation
+from ..exceptions import OptionError
 from ..plants.plant import SOPTD, test_bench
 from ..serialize import jsonable
 from ..tuning.matching import POLE_TYPES
@@ -74,7 +75,7 @@ class StudyConfig:
 
     def __post_init__(self) -> None:
         if self.rule_scaling not in SCALINGS:
-            raise ValueError(f"rule_scaling must be one of {', '.join(SCALINGS)}")
+            raise OptionError("rule_scaling", f"must be one of {', '.join(SCALINGS)}")
         plants = tuple(self.plants)
         if not plants:
             raise ValueError("a study needs at least one plant")
@@ -88,11 +89,11 @@ class StudyConfig:
         for name in ("samples", "seed", "robustness_plants"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-                raise ValueError(f"{name} must be an integer, got {value!r}")
+                raise OptionError(name, f"must be an integer, got {value!r}")
         if self.samples < 1:
-            raise ValueError(f"samples must be >= 1, got {self.samples}")
+            raise OptionError("samples", f"must be >= 1, got {self.samples}")
         if self.robustness_plants < 1:
-            raise ValueError("robustness_plants must be >= 1")
+            raise OptionError("robustness_plants", "must be >= 1")
         # the per-plant design configuration validates the rest (pole types, expressions...)
         for _, plant in plants:
             self.design_config(plant)

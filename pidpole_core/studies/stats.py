@@ -25,6 +25,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ..exceptions import OptionError
+
 __all__ = [
     "MANOVA_STATS",
     "VARIABLES",
@@ -50,12 +52,12 @@ _SM_NAMES = {
 def _check(Y: ArrayLike, groups: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     Y = np.asarray(Y, dtype=float)
     if Y.ndim != 2:
-        raise ValueError("Y must be a 2-D array (observations x variables)")
+        raise OptionError("Y", "must be a 2-D array (observations x variables)")
     labels, codes = np.unique(np.asarray(groups), return_inverse=True)
     if codes.shape[0] != Y.shape[0]:
-        raise ValueError("groups must have one label per row of Y")
+        raise OptionError("groups", "must have one label per row of Y")
     if not np.all(np.isfinite(Y)):
-        raise ValueError("Y must be finite")
+        raise OptionError("Y", "must be finite")
     if labels.size < 2:
         raise ValueError("at least two groups are needed")
     if Y.shape[0] - labels.size < Y.shape[1]:
@@ -163,7 +165,7 @@ def manova_repeated(
     g = labels.size
     C = _helmert(p) if contrast is None else np.asarray(contrast, dtype=float)
     if C.shape[0] != p:
-        raise ValueError(f"contrast must have {p} rows")
+        raise OptionError("contrast", f"must have {p} rows")
     counts = np.bincount(codes, minlength=g).astype(float)
     B = np.zeros((g, p))
     np.add.at(B, codes, Y)

@@ -7,6 +7,8 @@ from typing import Any
 
 import numpy as np
 
+from ..exceptions import OptionError
+
 __all__ = [
     "centroid_from_summary",
     "robust_centroid",
@@ -110,7 +112,7 @@ def robust_centroid(
     """
     pts = np.asarray(points, dtype=float)
     if pts.ndim != 2 or pts.shape[1] != 3:
-        raise ValueError("points must have shape (n, 3)")
+        raise OptionError("points", "must have shape (n, 3)")
     n = pts.shape[0]
     if n == 0:
         raise ValueError("no stable points")

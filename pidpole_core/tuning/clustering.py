@@ -22,6 +22,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .._types import FloatArray, IntArray
+from ..exceptions import OptionError
 
 __all__ = ["KMeansFit", "kmeans", "nearest_centre", "silhouette_scores", "warm_up"]
 
@@ -274,7 +275,7 @@ def kmeans(
     """
     X = np.array(points, dtype=float, order="C")
     if X.ndim != 2 or X.shape[0] < k or k < 1:
-        raise ValueError("points must be (n, d) with n >= k >= 1")
+        raise OptionError("points", "must be (n, d) with n >= k >= 1")
     if n_init < 1 or max_iter < 1:
         raise ValueError("n_init and max_iter must be >= 1")
     mean = X.mean(axis=0)

@@ -26,12 +26,12 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..analysis.loop import LoopPolynomial, loop_polynomial
+from ..choices import FORMULAS, POLE_TYPES
+from ..exceptions import OptionError
 from ..plants.plant import SOPTD
 
 __all__ = ["FORMULAS", "POLE_TYPES", "desired_polynomial", "gains", "kp_expressions"]
 
-POLE_TYPES = ("complex", "real", "mixed")
-FORMULAS = ("derived", "printed")
 
 
 def kp_expressions(order: int = 3) -> tuple[str, ...]:
@@ -64,7 +64,7 @@ def _factor_counts(pole_type: str, order: int) -> tuple[int, int]:
     if pole_type == "mixed":
         pairs = (order + 3) // 4
         return pairs, n - 2 * pairs
-    raise ValueError(f"pole_type must be one of {POLE_TYPES}, got {pole_type!r}")
+    raise OptionError("pole_type", f"must be one of {POLE_TYPES}, got {pole_type!r}")
 
 
 def _desired_columns(
@@ -139,7 +139,7 @@ def _solve_columns(
 
 def _check_choice(name: str, value: object, choices: Sequence[object]) -> None:
     if value not in choices:
-        raise ValueError(f"{name} must be one of {', '.join(map(str, choices))}; got {value!r}")
+        raise OptionError(name, f"must be one of {', '.join(map(str, choices))}; got {value!r}")
 
 
 def gains(

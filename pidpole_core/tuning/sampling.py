@@ -15,6 +15,8 @@ from typing import Any
 
 import numpy as np
 
+from ..exceptions import OptionError
+
 __all__ = [
     "BLOCK_SIZE",
     "PRESETS",
@@ -33,13 +35,13 @@ def _check_range(name: str, value: Any) -> tuple[float, float]:
     try:
         lo, hi = (float(v) for v in value)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a pair [lo, hi] of numbers, got {value!r}") from None
+        raise OptionError(name, f"must be a pair [lo, hi] of numbers, got {value!r}") from None
     if not (math.isfinite(lo) and math.isfinite(hi)):
-        raise ValueError(f"{name} bounds must be finite, got [{lo}, {hi}]")
+        raise OptionError(name, f"bounds must be finite, got [{lo}, {hi}]")
     if lo < 0:
-        raise ValueError(f"{name} lower bound must be >= 0, got {lo}")
+        raise OptionError(name, f"lower bound must be >= 0, got {lo}")
     if hi < lo:
-        raise ValueError(f"{name} range is inverted: [{lo}, {hi}]")
+        raise OptionError(name, f"range is inverted: [{lo}, {hi}]")
     return lo, hi
 
 
@@ -66,7 +68,9 @@ class DesignSpace:
         try:
             return PRESETS[name]
         except KeyError:
-            raise ValueError(f"preset must be one of {', '.join(PRESETS)}; got {name!r}") from None
+            raise OptionError(
+                "preset", f"must be one of {', '.join(PRESETS)}; got {name!r}"
+            ) from None
 
     @property
     def lows(self) -> np.ndarray:
@@ -136,7 +140,7 @@ def split_blocks(samples: int, shards: int) -> list[tuple[int, int]]:
     [(0, 2), (2, 5)]
     """
     if int(shards) < 1:
-        raise ValueError(f"shards must be >= 1, got {shards}")
+        raise OptionError("shards", f"must be >= 1, got {shards}")
     total = n_blocks(samples)
     shards = min(int(shards), max(total, 1))
     edges = [i * total // shards for i in range(shards + 1)]

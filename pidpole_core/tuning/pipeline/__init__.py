@@ -19,7 +19,13 @@ from typing import TYPE_CHECKING
 from ..._lazy import install_lazy_exports
 
 if TYPE_CHECKING:
-    from .config import DEFAULT_KP_FROM, POINT_COLUMNS, STABILITY_MODES, DesignConfig
+    from .config import (
+        DEFAULT_KP_FROM,
+        METHOD_OPTIONS,
+        POINT_COLUMNS,
+        STABILITY_MODES,
+        DesignConfig,
+    )
     from .kernel import sample_shard
     from .points import page_blocks, stable_points, stable_points_many
     from .reduction import (
@@ -36,6 +42,7 @@ if TYPE_CHECKING:
 
 _EXPORTS = {
     "DEFAULT_KP_FROM": ".config",
+    "METHOD_OPTIONS": ".config",
     "DesignConfig": ".config",
     "DesignResult": ".result",
     "POINT_COLUMNS": ".config",
@@ -62,6 +69,7 @@ install_lazy_exports(__name__, _EXPORTS)
 
 __all__ = [
     "DEFAULT_KP_FROM",
+    "METHOD_OPTIONS",
     "POINT_COLUMNS",
     "STABILITY_MODES",
     "TIMING_KEYS",

@@ -4,49 +4,51 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 import numpy as np
 
 from ..._types import DesignKey, Document
+from ...choices import DEFAULT_KP_FROM, FORMULAS, POLE_TYPES, STABILITY_MODES
+from ...exceptions import OptionError
 from ...plants.plant import SOPTD
-from ..matching import FORMULAS, POLE_TYPES, kp_expressions
+from ..matching import kp_expressions
 from ..sampling import PRESETS, DesignSpace
 
-__all__ = ["DEFAULT_KP_FROM", "POINT_COLUMNS", "STABILITY_MODES", "DesignConfig"]
+__all__ = ["DEFAULT_KP_FROM", "METHOD_OPTIONS", "POINT_COLUMNS", "STABILITY_MODES", "DesignConfig"]
 
-#: Kp expressions the paper compares (``lsq`` is opt-in).
-DEFAULT_KP_FROM = ("s1", "s2", "s3", "s4")
 #: Columns of a stable point.
 POINT_COLUMNS = ("m", "zeta_cl", "omega_cl", "Kp", "Ki", "Kd")
-#: "pade": Routh on the Padé loop polynomial; "exact": the loop with e^{-Ls}
-#: (pidpole_core.analysis.delay)
-STABILITY_MODES = ("pade", "exact")
 
 
 @dataclass(frozen=True)
 class DesignConfig:
-    """Everything that determines a design's result, validated at construction.
+    """Everything that determines a design's result, validated at construction: the
+    declaration of the design's options (:data:`METHOD_OPTIONS`), which the library's
+    :func:`~pidpole_core.tuning.pipeline.run.design`, the command line and the service's
+    request offer under the same names (a test holds them equal).
 
     ``stability_pade_order`` is the Padé order of the stability test; ``None`` means the
-    design order and is replaced by it.
+    design order and is replaced by it. The fields after ``space`` are in the order the design
+    document states them (:meth:`to_dict`).
     """
 
     plant: SOPTD
     samples: int
     seed: int
     space: DesignSpace = field(default_factory=lambda: PRESETS["stated"])
-    pole_types: tuple[str, ...] = POLE_TYPES
-    kp_from: tuple[str, ...] = DEFAULT_KP_FROM
-    formulas: str = "derived"
     pade_order: int = 3
     stability_pade_order: int | None = None
-    random_state: int = 0
+    formulas: str = "derived"
     stability: str = "pade"
+    pole_types: tuple[str, ...] = POLE_TYPES
+    kp_from: tuple[str, ...] = DEFAULT_KP_FROM
     #: keep only samples whose loop with the true delay has Ms <= max_ms (and Pm >= min_pm)
     max_ms: float | None = None
     min_pm: float | None = None
+    #: seed of the clustering (not in the document: it does not change the design's counts)
+    random_state: int = 0
 
     def __post_init__(self) -> None:
         if not isinstance(self.plant, SOPTD):
@@ -56,19 +58,21 @@ class DesignConfig:
         for name in ("samples", "seed", "pade_order", "random_state"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-                raise ValueError(f"{name} must be an integer, got {value!r}")
+                raise OptionError(name, f"must be an integer, got {value!r}")
             object.__setattr__(self, name, int(value))
         if self.samples < 1:
-            raise ValueError(f"samples must be >= 1, got {self.samples}")
+            raise OptionError("samples", f"must be >= 1, got {self.samples}")
+        if not 0 <= self.random_state < 2**32:  # numpy's RandomState takes 32 bits
+            raise OptionError("random_state", f"must lie in [0, 2**32), got {self.random_state}")
         if self.seed < 0:
-            raise ValueError(f"seed must be >= 0, got {self.seed}")
+            raise OptionError("seed", f"must be >= 0, got {self.seed}")
         if self.pade_order < 1:
-            raise ValueError(f"pade_order must be >= 1, got {self.pade_order}")
+            raise OptionError("pade_order", f"must be >= 1, got {self.pade_order}")
         order = self.stability_pade_order
         if order is None:
             order = self.pade_order
         if isinstance(order, bool) or not isinstance(order, (int, np.integer)) or order < 1:
-            raise ValueError(f"stability_pade_order must be an integer >= 1, got {order!r}")
+            raise OptionError("stability_pade_order", f"must be an integer >= 1, got {order!r}")
         object.__setattr__(self, "stability_pade_order", int(order))
         if not isinstance(self.space, DesignSpace):
             raise TypeError("space must be a DesignSpace")
@@ -77,24 +81,24 @@ class DesignConfig:
         object.__setattr__(self, "pole_types", pole_types)
         object.__setattr__(self, "kp_from", kp_from)
         if self.formulas not in FORMULAS:
-            raise ValueError(
-                f"formulas must be one of {', '.join(FORMULAS)}; got {self.formulas!r}"
+            raise OptionError(
+                "formulas", f"must be one of {', '.join(FORMULAS)}; got {self.formulas!r}"
             )
         if self.formulas == "printed" and self.pade_order != 3:
             raise ValueError("formulas='printed' exists only for the paper's design order 3")
         if self.stability not in STABILITY_MODES:
-            raise ValueError(
-                f"stability must be one of {', '.join(STABILITY_MODES)}; got {self.stability!r}"
+            raise OptionError(
+                "stability", f"must be one of {', '.join(STABILITY_MODES)}; got {self.stability!r}"
             )
         if self.max_ms is not None:
             ms = float(self.max_ms)
             if not (math.isfinite(ms) and ms > 1.0):
-                raise ValueError(f"max_ms must be a number > 1, got {self.max_ms!r}")
+                raise OptionError("max_ms", f"must be a number > 1, got {self.max_ms!r}")
             object.__setattr__(self, "max_ms", ms)
         if self.min_pm is not None:
             pm = float(self.min_pm)
             if not (0.0 < pm < 180.0):
-                raise ValueError(f"min_pm must lie in (0, 180) degrees, got {self.min_pm!r}")
+                raise OptionError("min_pm", f"must lie in (0, 180) degrees, got {self.min_pm!r}")
             object.__setattr__(self, "min_pm", pm)
 
     @property
@@ -111,16 +115,7 @@ class DesignConfig:
         return {
             "plant": self.plant.to_dict(),
             "design_space": self.space.to_dict(),
-            "samples": self.samples,
-            "seed": self.seed,
-            "pade_order": self.pade_order,
-            "stability_pade_order": self.stability_pade_order,
-            "formulas": self.formulas,
-            "stability": self.stability,
-            "pole_types": list(self.pole_types),
-            "kp_from": list(self.kp_from),
-            "max_ms": self.max_ms,
-            "min_pm": self.min_pm,
+            **{name: _plain(getattr(self, name)) for name in _DOCUMENT_FIELDS},
         }
 
     def to_record(self) -> Document:
@@ -139,21 +134,22 @@ class DesignConfig:
         and have no ``stability_pade_order``; they are read as well.
         """
         space = d["design_space"] if "design_space" in d else d["space"]
-        return cls(
-            plant=SOPTD.from_dict(d["plant"]),
-            samples=d["samples"],
-            seed=d["seed"],
-            space=DesignSpace(**space),
-            pole_types=tuple(d["pole_types"]),
-            kp_from=tuple(d["kp_from"]),
-            formulas=d["formulas"],
-            pade_order=d["pade_order"],
-            stability_pade_order=d.get("stability_pade_order"),
-            random_state=d.get("random_state", 0),
-            stability=d["stability"],
-            max_ms=d.get("max_ms"),
-            min_pm=d.get("min_pm"),
-        )
+        options = {name: d[name] for name in (*_DOCUMENT_FIELDS, "random_state") if name in d}
+        return cls(plant=SOPTD.from_dict(d["plant"]), space=DesignSpace(**space), **options)
+
+
+#: the fields the design document states after the plant and the box, in their order
+_DOCUMENT_FIELDS = tuple(
+    f.name for f in fields(DesignConfig) if f.name not in ("plant", "space", "random_state")
+)
+#: the design method's options: everything but the plant, the sample budget and the box
+METHOD_OPTIONS = tuple(
+    f.name for f in fields(DesignConfig) if f.name not in ("plant", "samples", "seed", "space")
+)
+
+
+def _plain(value: Any) -> Any:
+    return list(value) if isinstance(value, tuple) else value
 
 
 def _unique_choices(name: str, values: Iterable[str], allowed: Sequence[str]) -> tuple[str, ...]:
@@ -161,7 +157,7 @@ def _unique_choices(name: str, values: Iterable[str], allowed: Sequence[str]) ->
         values = [v.strip() for v in values.split(",") if v.strip()]
     values = tuple(values)
     if not values:
-        raise ValueError(f"{name} must name at least one of {', '.join(allowed)}")
+        raise OptionError(name, f"must name at least one of {', '.join(allowed)}")
     for v in values:
         if v not in allowed:
             raise ValueError(f"{name}: unknown value {v!r}; allowed: {', '.join(allowed)}")

@@ -22,6 +22,7 @@ from ..._types import BoolArray, ByteArray, DesignKey, FloatArray, IntArray
 from ...analysis.delay import exact_stable_params
 from ...analysis.loop import LoopPolynomial, loop_polynomial
 from ...analysis.stability import _routh_columns
+from ...exceptions import OptionError
 from ..matching import _apply_printed, _desired_columns, _solve_columns
 from ..sampling import block_samples
 from ..targets import within_targets
@@ -132,7 +133,7 @@ def resolve_kernel(config: DesignConfig, kernel: str = "auto", blocks: int | Non
     ``PIDPOLE_KERNEL=numpy`` or ``=numba`` overrides "auto".
     """
     if kernel not in ("auto", "numba", "numpy"):
-        raise ValueError(f"kernel must be auto, numba or numpy, got {kernel!r}")
+        raise OptionError("kernel", f"must be auto, numba or numpy, got {kernel!r}")
     if kernel == "auto":
         kernel = os.environ.get("PIDPOLE_KERNEL", "auto")
     if kernel == "numpy" or config.formulas != "derived" or not compiled.available():
@@ -203,7 +204,7 @@ def sample_shard(
     the CPU the sampling cost.
     """
     if int(threads) < 1:
-        raise ValueError(f"threads must be >= 1, got {threads}")
+        raise OptionError("threads", f"must be >= 1, got {threads}")
     kernel = resolve_kernel(config, kernel, last_block - first_block)
     loop = _monic(loop_polynomial(config.plant, config.pade_order))
     order = config.stability_pade_order or config.pade_order

@@ -4,23 +4,17 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
+from typing import Any
 
 from ...plants.plant import SOPTD
 from ..matching import POLE_TYPES
 from ..sampling import DesignSpace, n_blocks, split_blocks
-from .config import DEFAULT_KP_FROM, DesignConfig
+from .config import DEFAULT_KP_FROM, METHOD_OPTIONS, DesignConfig
 from .kernel import sample_shard
 from .reduction import reduce_shards
 from .result import DesignResult
 
 __all__ = ["design", "design_config", "run_design"]
-
-
-def _names(values: Sequence[str]) -> tuple[str, ...]:
-    # "real,mixed" as well as ["real", "mixed"]
-    if isinstance(values, str):
-        return tuple(v.strip() for v in values.split(",") if v.strip())
-    return tuple(values)
 
 
 def design_config(
@@ -30,36 +24,19 @@ def design_config(
     *,
     space: DesignSpace | None = None,
     preset: str | None = None,
-    pole_types: Sequence[str] = POLE_TYPES,
-    kp_from: Sequence[str] = DEFAULT_KP_FROM,
-    formulas: str = "derived",
-    pade_order: int = 3,
-    stability_pade_order: int | None = None,
-    random_state: int = 0,
-    stability: str = "pade",
-    max_ms: float | None = None,
-    min_pm: float | None = None,
+    **options: Any,
 ) -> DesignConfig:
-    """The :class:`DesignConfig` of :func:`design`'s keyword arguments (the same meaning)."""
+    """The :class:`DesignConfig` of :func:`design`'s keyword arguments (the same meaning):
+    ``options`` are the method's (:data:`~pidpole_core.tuning.pipeline.config.METHOD_OPTIONS`);
+    ``pole_types`` and ``kp_from`` may also be comma-separated text (``"real,mixed"``)."""
+    unknown = sorted(set(options) - set(METHOD_OPTIONS))
+    if unknown:
+        raise TypeError(f"unknown design options: {', '.join(unknown)}")
     if space is not None and preset is not None:
         raise ValueError("give either space or preset, not both")
     if space is None:
         space = DesignSpace.preset(preset or "stated")
-    return DesignConfig(
-        plant=plant,
-        samples=samples,
-        seed=seed,
-        space=space,
-        pole_types=_names(pole_types),
-        kp_from=_names(kp_from),
-        formulas=formulas,
-        pade_order=pade_order,
-        stability_pade_order=stability_pade_order,
-        random_state=random_state,
-        stability=stability,
-        max_ms=max_ms,
-        min_pm=min_pm,
-    )
+    return DesignConfig(plant=plant, samples=samples, seed=seed, space=space, **options)
 
 
 def run_design(
@@ -168,20 +145,7 @@ def design(
     >>> res.selected["real"] in ("s1", "s2", "s3", "s4")
     True
     """
-    config = design_config(
-        plant,
-        samples,
-        seed,
-        space=space,
-        preset=preset,
-        pole_types=pole_types,
-        kp_from=kp_from,
-        formulas=formulas,
-        pade_order=pade_order,
-        stability_pade_order=stability_pade_order,
-        random_state=random_state,
-        stability=stability,
-        max_ms=max_ms,
-        min_pm=min_pm,
-    )
+    # the method's options are this function's keyword arguments of the same names
+    options = {name: value for name, value in locals().items() if name in METHOD_OPTIONS}
+    config = design_config(plant, samples, seed, space=space, preset=preset, **options)
     return run_design(config, shards, progress, threads=threads, stage=stage)
