@@ -6,12 +6,12 @@ from typing import Any
 
 from fastapi import APIRouter
 
-from pidpole.services.schemas import ConvertIn
 from pidpole_core.implement.forms import convert
 from pidpole_core.serialize import jsonable
 
+from ..answers import unprocessable
 from ..deps import AUTH_RESPONSES, BUSY_RESPONSES, ComputeSlot, OwnerDep
-from ..queries import unprocessable
+from ..schemas import ConvertIn
 
 router = APIRouter(prefix="/v1", tags=["convert"], responses=AUTH_RESPONSES | BUSY_RESPONSES)
 

@@ -6,13 +6,13 @@ from typing import Any
 
 from fastapi import APIRouter
 
-from pidpole.services.schemas import EvaluateIn
 from pidpole_core import evaluate
 from pidpole_core.implement.forms import filter_time
 from pidpole_core.serialize import jsonable
 
+from ..answers import unprocessable
 from ..deps import AUTH_RESPONSES, BUSY_RESPONSES, ComputeSlot, OwnerDep
-from ..queries import unprocessable
+from ..schemas import EvaluateIn
 
 router = APIRouter(prefix="/v1", tags=["evaluate"], responses=AUTH_RESPONSES | BUSY_RESPONSES)
 

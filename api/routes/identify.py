@@ -10,12 +10,12 @@ from fastapi import APIRouter, HTTPException, Query, Request, status
 from pydantic import ValidationError
 from starlette.concurrency import run_in_threadpool
 
-from pidpole.services.schemas import IdentificationOut, IdentifyIn
 from pidpole_core.plants.identification import identify, parse_csv
 from pidpole_core.serialize import jsonable
 
+from ..answers import unprocessable
 from ..deps import AUTH_RESPONSES, BUSY_RESPONSES, ComputeSlot, OwnerDep, SettingsDep
-from ..queries import unprocessable
+from ..schemas import IdentificationOut, IdentifyIn
 
 router = APIRouter(prefix="/v1", tags=["identify"], responses=AUTH_RESPONSES | BUSY_RESPONSES)
 

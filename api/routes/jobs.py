@@ -1,4 +1,5 @@
-"""/v1/jobs: submit, list, inspect, fetch results and stable points, cancel."""
+"""/v1/jobs: design jobs (submit, list, status, result and cancel from
+:mod:`pidpole.api.resource`), and a job's stable points and step responses."""
 
 from __future__ import annotations
 
@@ -7,40 +8,28 @@ import io
 from typing import Annotated, Any, Literal
 
 import numpy as np
-from fastapi import APIRouter, HTTPException, Query, Response, status
+from fastapi import HTTPException, Query, status
 from fastapi.responses import PlainTextResponse
 from sqlalchemy.orm import Session
 
 from pidpole.services.jobs import cancel_job
 from pidpole.services.models import Job
-from pidpole.services.queries import owned_by, page, public_status, status_filter
-from pidpole.services.schemas import (
-    JobIn,
-    JobOut,
-    JobPage,
-    PointsPage,
-    PoleType,
-    Progress,
-    ResultOut,
-    Status,
-)
+from pidpole.services.queries import public_status
+from pidpole.services.schemas import JobIn, PoleType
 from pidpole.services.storage import job_points_page
 from pidpole.services.submission import submit_job as submit
 from pidpole_core.serialize import jsonable
 from pidpole_core.tuning.pipeline import POINT_COLUMNS
 
+from ..answers import MAX_OFFSET, get_owned, require_succeeded, unprocessable
 from ..deps import (
-    AUTH_RESPONSES,
     BUSY_RESPONSES,
     ComputeSlot,
-    DispatcherDep,
     OwnerDep,
     SessionDep,
-    SettingsDep,
 )
-from ..queries import MAX_OFFSET, get_owned, require_succeeded, unprocessable
-
-router = APIRouter(prefix="/v1/jobs", tags=["jobs"], responses=AUTH_RESPONSES)
+from ..resource import JobKind, parameter, resource_router
+from ..schemas import JobOut, JobPage, PointsPage, Progress, ResultOut
 
 
 def _out(job: Job) -> JobOut:
@@ -57,72 +46,57 @@ def _out(job: Job) -> JobOut:
     )
 
 
+def _cancel(session: Session, job: Job) -> list[tuple[str, list[str]]]:
+    task_ids = cancel_job(session, job)
+    # a cancelled job's queued work is revoked (embedded: its futures, even with no task ids)
+    return [(job.id, task_ids)] if task_ids or job.status == "cancelled" else []
+
+
+def _standalone(values: dict[str, Any]) -> list[Any]:
+    standalone = values["standalone"]
+    if standalone is None:
+        return []
+    return [Job.study_id.is_(None) if standalone else Job.study_id.is_not(None)]
+
+
+JOBS = JobKind(
+    noun="job",
+    plural="jobs",
+    model=Job,
+    request=JobIn,
+    out=JobOut,
+    page=JobPage,
+    result=ResultOut,
+    to_out=_out,
+    submit=submit,
+    cancel=_cancel,
+    docs={
+        "submit": "Queue a robust-design job; poll ``Location`` for its status.",
+        "list": "The caller's jobs, newest first; a study's design jobs carry its ``study_id``.",
+        "get": "Status and progress (shards done of all) of a job.",
+        "result": "The design document, identical to ``pidpole design --json``.",
+        "cancel": "Cancel a job: shards not yet run are revoked; a finished job is left as it is.",
+    },
+    result_name="get_result",
+    filters=[
+        parameter(
+            "standalone",
+            Annotated[
+                bool | None,
+                Query(
+                    description="true: only jobs submitted on their own; false: only studies' jobs"
+                ),
+            ],
+            None,
+        )
+    ],
+    where=_standalone,
+)
+router = resource_router(JOBS)
+
+
 def _own_job(session: Session, job_id: str, owner: str | None) -> Job:
     return get_owned(session, Job, job_id, owner, "job")
-
-
-@router.post(
-    "",
-    status_code=status.HTTP_202_ACCEPTED,
-    response_model=JobOut,
-    responses={
-        422: {"description": "invalid request, the field is named"},
-        429: {"description": "too many active jobs for this key"},
-        503: {"description": "the broker is unreachable; nothing was queued"},
-    },
-)
-def submit_job(
-    job_in: JobIn,
-    response: Response,
-    session: SessionDep,
-    settings: SettingsDep,
-    owner: OwnerDep,
-    dispatcher: DispatcherDep,
-) -> JobOut:
-    """Queue a robust-design job; poll ``Location`` for its status."""
-    job = submit(session, settings, owner, dispatcher, job_in)
-    response.headers["Location"] = f"/v1/jobs/{job.id}"
-    return _out(job)
-
-
-@router.get("", response_model=JobPage)
-def list_jobs(
-    session: SessionDep,
-    owner: OwnerDep,
-    status_: Annotated[Status | None, Query(alias="status")] = None,
-    standalone: Annotated[
-        bool | None,
-        Query(description="true: only jobs submitted on their own; false: only studies' jobs"),
-    ] = None,
-    limit: Annotated[int, Query(ge=1, le=500)] = 50,
-    offset: Annotated[int, Query(ge=0, le=MAX_OFFSET)] = 0,
-) -> JobPage:
-    """The caller's jobs, newest first; a study's design jobs carry its ``study_id``."""
-    where = [owned_by(Job, owner)]
-    if status_ is not None:
-        where.append(status_filter(Job, status_))
-    if standalone is not None:
-        where.append(Job.study_id.is_(None) if standalone else Job.study_id.is_not(None))
-    total, jobs = page(session, Job, where, limit, offset)
-    return JobPage(items=[_out(j) for j in jobs], total=total, limit=limit, offset=offset)
-
-
-@router.get("/{job_id}", response_model=JobOut, responses={404: {"description": "no such job"}})
-def get_job(job_id: str, session: SessionDep, owner: OwnerDep) -> JobOut:
-    return _out(_own_job(session, job_id, owner))
-
-
-@router.get(
-    "/{job_id}/result",
-    response_model=ResultOut,
-    responses={
-        404: {"description": "no such job"},
-        409: {"description": "the job has not succeeded (yet)"},
-    },
-)
-def get_result(job_id: str, session: SessionDep, owner: OwnerDep) -> dict[str, Any]:
-    """The design document, identical to ``pidpole design --json``."""
-    return require_succeeded(_own_job(session, job_id, owner), "job").document
 
 
 @router.get(
@@ -226,22 +200,3 @@ def get_responses(
                ("setpoint_y", "setpoint_u", "disturbance_y", "disturbance_u")},
         }  # fmt: skip
     return jsonable(out)
-
-
-@router.delete("/{job_id}", response_model=JobOut, responses={404: {"description": "no job"}})
-def delete_job(
-    job_id: str,
-    session: SessionDep,
-    owner: OwnerDep,
-    dispatcher: DispatcherDep,
-):
-    """Cancel a job: shards not yet run are revoked; a finished job is left as it is."""
-    job = _own_job(session, job_id, owner)
-    task_ids = cancel_job(session, job)
-    session.commit()
-    if task_ids or job.status == "cancelled":
-        try:
-            dispatcher.revoke(job.id, task_ids)
-        except Exception:  # tasks also check the status before running
-            pass
-    return _out(job)

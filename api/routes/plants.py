@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from fastapi import APIRouter
 
-from pidpole.services.schemas import PlantOut
 from pidpole_core import test_bench
 
 from ..deps import AUTH_RESPONSES, OwnerDep
+from ..schemas import PlantOut
 
 router = APIRouter(prefix="/v1", tags=["plants"], responses=AUTH_RESPONSES)
 

@@ -6,12 +6,12 @@ from typing import Any
 
 from fastapi import APIRouter
 
-from pidpole.services.schemas import RulesFitIn
 from pidpole_core.serialize import jsonable
 from pidpole_core.studies.rules import rules_document
 
+from ..answers import unprocessable
 from ..deps import AUTH_RESPONSES, BUSY_RESPONSES, ComputeSlot, OwnerDep
-from ..queries import unprocessable
+from ..schemas import RulesFitIn
 
 router = APIRouter(prefix="/v1/rules", tags=["rules"], responses=AUTH_RESPONSES | BUSY_RESPONSES)
 
