@@ -1,4 +1,5 @@
-"""Celery application: explicit queues ``sampling`` and ``reduce``; tasks take job IDs.
+"""Celery application: explicit queues ``sampling`` and ``reduce``, and one task,
+``pidpole.run_unit(kind, owner id, index)``, routed to its queue when it is sent.
 
 Delivery is at-least-once (``acks_late``, ``reject_on_worker_lost``, prefetch 1) and every step
 is idempotent, so a redelivery never duplicates points or results. A step retries through a
@@ -27,14 +28,7 @@ from pidpole.services.settings import Settings, get_settings
 from pidpole.services.steps import run_unit
 from pidpole.services.units import Kind, Unit
 
-from .dispatch import (
-    REDUCE_TASK,
-    SHARD_TASK,
-    STUDY_TASK,
-    SUMMARY_TASK,
-    CeleryDispatcher,
-    redis_options,
-)
+from .dispatch import RUN_UNIT_TASK, CeleryDispatcher, redis_options
 
 log = logging.getLogger(__name__)
 
@@ -103,16 +97,7 @@ def make_celery(settings: Settings) -> Celery:
         ),
         task_default_exchange=settings.sampling_queue,
         task_default_routing_key=settings.sampling_queue,
-        task_routes={
-            SHARD_TASK: {"queue": settings.sampling_queue, "routing_key": settings.sampling_queue},
-            # a shard's part of the reduction is parallel work: the sampling workers run it
-            SUMMARY_TASK: {
-                "queue": settings.sampling_queue,
-                "routing_key": settings.sampling_queue,
-            },
-            REDUCE_TASK: {"queue": settings.reduce_queue, "routing_key": settings.reduce_queue},
-            STUDY_TASK: {"queue": settings.reduce_queue, "routing_key": settings.reduce_queue},
-        },
+        # no task_routes: the dispatcher routes each unit to its queue when it sends it
         # the work of a dead worker comes back after the visibility timeout: sweep for it at
         # least that often (kombu's default sweep runs every 10 s x 10 = 100 s)
         broker_transport_options=transport_options(settings),
@@ -129,36 +114,31 @@ def make_celery(settings: Settings) -> Celery:
     # is transient, and the task retries
     dispatcher = CeleryDispatcher(settings, app, retry_policy=None)
 
-    def task(name: str, kind: Kind) -> None:
-        @app.task(name=name, bind=True, acks_late=True, max_retries=None)
-        def run(self: Any, owner_id: str, index: int | None = None, first_try: float = 0.0):
-            unit = Unit(kind, owner_id, None if index is None else int(index))
-            first = first_try or time.time()
-            try:
-                run_unit(unit, dispatcher, transient=TRANSIENT)
-            except TRANSIENT as exc:
-                waited = time.time() - first
-                if waited >= settings.outage_tolerance:
-                    # acknowledged and gone: the recovery sweep dispatches it again
-                    log.warning(
-                        "%s: gave up after %.0f s of %s; left to the recovery sweep",
-                        unit.key,
-                        waited,
-                        type(exc).__name__,
-                    )
-                    return
-                delay = min(settings.retry_backoff_max, 2.0**self.request.retries)
-                delay *= random.uniform(0.5, 1.0)  # jitter: the retries of an outage spread
-                raise self.retry(exc=exc, countdown=delay, kwargs={"first_try": first}) from None
+    @app.task(name=RUN_UNIT_TASK, bind=True, acks_late=True, max_retries=None)
+    def run(
+        self: Any, kind: Kind, owner_id: str, index: int | None = None, first_try: float = 0.0
+    ) -> None:
+        """Run one unit of work: a shard's sampling or summary, a job's or a study's reduction
+        (the message carries ids only; the step reads everything else from the database)."""
+        unit = Unit(kind, owner_id, None if index is None else int(index))
+        first = first_try or time.time()
+        try:
+            run_unit(unit, dispatcher, transient=TRANSIENT)
+        except TRANSIENT as exc:
+            waited = time.time() - first
+            if waited >= settings.outage_tolerance:
+                # acknowledged and gone: the recovery sweep dispatches it again
+                log.warning(
+                    "%s: gave up after %.0f s of %s; left to the recovery sweep",
+                    unit.key,
+                    waited,
+                    type(exc).__name__,
+                )
+                return
+            delay = min(settings.retry_backoff_max, 2.0**self.request.retries)
+            delay *= random.uniform(0.5, 1.0)  # jitter: the retries of an outage spread
+            raise self.retry(exc=exc, countdown=delay, kwargs={"first_try": first}) from None
 
-    kinds: tuple[tuple[str, Kind], ...] = (
-        (SHARD_TASK, "shard"),
-        (SUMMARY_TASK, "summary"),
-        (REDUCE_TASK, "reduce"),
-        (STUDY_TASK, "study"),
-    )
-    for name, kind in kinds:
-        task(name, kind)
     app.steps["worker"].add(RecoveryStep)
     return app
 

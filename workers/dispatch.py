@@ -13,13 +13,11 @@ from pidpole.services.units import Unit
 if TYPE_CHECKING:
     from celery import Celery
 
-SHARD_TASK = "pidpole.sample_shard"
-SUMMARY_TASK = "pidpole.summarise_shard"
-REDUCE_TASK = "pidpole.reduce"
-STUDY_TASK = "pidpole.reduce_study"
-
-#: the task of each kind of unit
-TASKS = {"shard": SHARD_TASK, "summary": SUMMARY_TASK, "reduce": REDUCE_TASK, "study": STUDY_TASK}
+#: the one task: it runs any unit of work, ``(kind, owner id, index)``
+RUN_UNIT_TASK = "pidpole.run_unit"
+#: the units that are parallel work (a shard's sampling and its summary) go to the sampling
+#: queue, the rest (a job's reduction, a study's) to the reduce queue
+PARALLEL_KINDS = frozenset({"shard", "summary"})
 
 #: publishing from the API fails fast when the broker is down: it answers 503, never hangs
 FAST_RETRY = {"max_retries": 1, "interval_start": 0, "interval_step": 0.2, "interval_max": 0.2}
@@ -34,9 +32,9 @@ def redis_options() -> dict[str, Any]:
 
 
 class CeleryDispatcher(BaseDispatcher):
-    """Sends steps as Celery tasks: shards and summaries to the sampling queue, reductions to
-    the reduce queue. ``retry_policy`` is kombu's for publishing (``None``: its default, as the
-    workers use)."""
+    """Sends units of work as the one Celery task (:data:`RUN_UNIT_TASK`), routed when sent:
+    shards and summaries to the sampling queue, reductions to the reduce queue.
+    ``retry_policy`` is kombu's for publishing (``None``: its default, as the workers use)."""
 
     kind = "celery"
 
@@ -57,14 +55,21 @@ class CeleryDispatcher(BaseDispatcher):
             {"retry": True, "retry_policy": retry_policy} if retry_policy else {}
         )
 
+    def queue_of(self, unit: Unit) -> str:
+        """The queue a unit is routed to when it is sent."""
+        if unit.kind in PARALLEL_KINDS:
+            return self.settings.sampling_queue
+        return self.settings.reduce_queue
+
     def _send(self, unit: Unit, task_id: str) -> None:
-        if unit.kind in ("shard", "summary"):
-            args: tuple[Any, ...] = (unit.owner_id, int(unit.index or 0))
-            queue = self.settings.sampling_queue
-        else:
-            args, queue = (unit.owner_id,), self.settings.reduce_queue
+        queue = self.queue_of(unit)
         self.app.send_task(
-            TASKS[unit.kind], args=args, queue=queue, task_id=task_id, **self._publish
+            RUN_UNIT_TASK,
+            args=(unit.kind, unit.owner_id, unit.index),
+            queue=queue,
+            routing_key=queue,
+            task_id=task_id,
+            **self._publish,
         )
 
     def revoke(self, job_id: str, task_ids: list[str]) -> None:
