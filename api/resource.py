@@ -19,7 +19,6 @@ from pydantic import BaseModel
 from sqlalchemy.orm import Session
 
 from pidpole.services.dispatch import Dispatcher
-from pidpole.services.models import Job, Study
 from pidpole.services.queries import owned_by, page, status_filter
 from pidpole.services.settings import Settings
 
@@ -39,7 +38,7 @@ class JobKind:
 
     noun: str  # "job": in messages, the path parameter (``job_id``) and operation ids
     plural: str  # "jobs": the path (/v1/jobs) and the listing's operation id
-    model: type[Job] | type[Study]
+    model: Any  # the ORM class of the rows: Job, Study
     request: type[BaseModel]
     out: type[BaseModel]
     page: type[BaseModel]
@@ -56,7 +55,7 @@ class JobKind:
     where: Callable[[dict[str, Any]], list[Any]] = lambda _values: []
 
     @property
-    def idparameter(self) -> str:
+    def id_param(self) -> str:
         return f"{self.noun}_id"
 
 
@@ -66,7 +65,8 @@ def _endpoint(
     """``body(**values)`` as a route function named ``name`` whose signature FastAPI reads
     (the kind's names and types in the parameters)."""
     body.__name__ = body.__qualname__ = name
-    body.__signature__ = inspect.Signature(list(params), return_annotation=returns)
+    signature = inspect.Signature(list(params), return_annotation=returns)
+    setattr(body, "__signature__", signature)  # noqa: B010 (a function type has no such field)
     return body
 
 
@@ -83,7 +83,7 @@ def resource_router(kind: JobKind) -> APIRouter:
     prefix = f"/v1/{kind.plural}"
     router = APIRouter(prefix=prefix, tags=[kind.plural], responses=AUTH_RESPONSES)
     noun, id_param = kind.noun, kind.id_param
-    missing = {404: {"description": f"no such {noun}"}}
+    missing: dict[int | str, dict[str, Any]] = {404: {"description": f"no such {noun}"}}
     session, owner = parameter("session", SessionDep), parameter("owner", OwnerDep)
 
     def own(values: dict[str, Any]) -> Any:

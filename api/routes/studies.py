@@ -47,7 +47,7 @@ STUDIES = JobKind(
     cancel=cancel_study,
     docs={
         "submit": "Queue a study: one design job per plant over the workers, then the study "
-        "reduction (robustness, tuning rules, hypothesis tests, correlation, cost, report).",
+        "reduction\n(robustness, tuning rules, hypothesis tests, correlation, cost, report).",
         "list": "The caller's studies, newest first.",
         "get": "Status and progress over the study's design jobs.",
         "result": "The study document, the same as ``pidpole study --json``.",
