@@ -122,7 +122,15 @@ def count(text: str) -> int:
 
 #: the library's parameters whose flag is not the parameter with dashes (``pade_order`` is
 #: set by ``--pade-order``: :func:`flags_of` reads those off the parser)
-_FLAGS = {"zeta": "--zeta-ol", "n_plants": "--plants"}
+_FLAGS = {
+    "zeta": "--zeta-ol",
+    "n_plants": "--plants",
+    # the filter, the sample time and the method as convert() and evaluate() spell them
+    "N": "--filter-n",
+    "Tf": "--filter-tf",
+    "Ts": "--ts",
+    "method": "--discretization",
+}
 
 
 def flags_of(parser: argparse.ArgumentParser) -> dict[str, str]:
@@ -177,6 +185,23 @@ def add_sampling_arguments(
     )
 
 
+def add_method_arguments(g: argparse._ActionsContainer) -> None:
+    """--kp-from, --formulas and --pade-order, shared by design and study."""
+    g.add_argument(
+        "--kp-from",
+        type=csv_list,
+        default=list(DEFAULT_KP_FROM),
+        help="comma-separated Kp expressions among s1..s(r+1),lsq (s1,s2,s3,s4)",
+    )
+    g.add_argument(
+        "--formulas",
+        choices=FORMULAS,
+        default="derived",
+        help="derived (default) or the paper's printed closed forms",
+    )
+    g.add_argument("--pade-order", type=count, default=3, help="design Padé order r (3)")
+
+
 def add_design_arguments(d: argparse.ArgumentParser) -> None:
     g = d.add_argument_group("design")
     add_sampling_arguments(
@@ -195,19 +220,7 @@ def add_design_arguments(d: argparse.ArgumentParser) -> None:
             metavar=("LO", "HI"),
             help=f"override the preset's {dest} range",
         )
-    g.add_argument(
-        "--kp-from",
-        type=csv_list,
-        default=list(DEFAULT_KP_FROM),
-        help="comma-separated Kp expressions among s1..s(r+1),lsq (s1,s2,s3,s4)",
-    )
-    g.add_argument(
-        "--formulas",
-        choices=FORMULAS,
-        default="derived",
-        help="derived (default) or the paper's printed closed forms",
-    )
-    g.add_argument("--pade-order", type=count, default=3, help="design Padé order r (3)")
+    add_method_arguments(g)
     g.add_argument(
         "--stability",
         choices=STABILITY_MODES,

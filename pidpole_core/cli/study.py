@@ -14,6 +14,7 @@ from ..plants.plant import SOPTD, test_bench
 from ..tuning.matching import POLE_TYPES
 from ._args import (
     UsageError,
+    add_method_arguments,
     add_output_arguments,
     add_plant_arguments,
     add_sampling_arguments,
@@ -44,6 +45,7 @@ def add_commands(sub: Any) -> None:
         "published",
         "design box (published: the box the paper's numbers follow; default)",
     )
+    add_method_arguments(st)
     st.add_argument(
         "--robustness-plants",
         type=count,
@@ -141,6 +143,9 @@ def cmd_study(args: argparse.Namespace) -> int:
             args.seed,
             preset=args.preset,
             pole_types=args.pole_types,
+            kp_from=args.kp_from,
+            formulas=args.formulas,
+            pade_order=args.pade_order,
             robustness_plants=args.robustness_plants,
             cost=not args.no_cost,
             rule_scaling=args.rule_scaling,
