@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import re
+from collections.abc import Mapping
 from typing import TypeVar, overload
 
 from fastapi import HTTPException, status
@@ -12,6 +13,7 @@ from sqlalchemy.orm import Session
 from pidpole.services.models import Job, Result, Study, StudyResult
 from pidpole.services.queries import public_status
 from pidpole_core._text import short
+from pidpole_core.exceptions import DataError, OptionError
 
 _Row = TypeVar("_Row", Job, Study)
 
@@ -57,3 +59,20 @@ def unprocessable(loc: tuple[str | int, ...], message: str) -> HTTPException:
         status.HTTP_422_UNPROCESSABLE_CONTENT,
         [{"loc": list(loc), "msg": message, "type": "value_error"}],
     )
+
+
+def invalid(
+    exc: ValueError,
+    fields: Mapping[str, tuple[str | int, ...]] | None = None,
+    where: tuple[str | int, ...] = ("body",),
+) -> HTTPException:
+    """A 422 for the library's error: an :class:`~pidpole_core.exceptions.OptionError` or
+    :class:`~pidpole_core.exceptions.DataError` names its field below ``where`` (the request's
+    path of the library's parameter from ``fields``, else the parameter's own name); any other
+    error names ``where``."""
+    name = exc.option if isinstance(exc, OptionError) else None
+    if isinstance(exc, DataError):
+        name = exc.column
+    if name is None:
+        return unprocessable(where, str(exc))
+    return unprocessable((*where, *(fields or {}).get(name, (name,))), str(exc))

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-__all__ = ["OptionError"]
+__all__ = ["DataError", "OptionError"]
 
 
 class OptionError(ValueError):
@@ -22,4 +22,20 @@ class OptionError(ValueError):
     def __init__(self, option: str, problem: str) -> None:
         super().__init__(f"{option} {problem}")
         self.option = option
+        self.problem = problem
+
+
+class DataError(ValueError):
+    """Logged data that cannot be used: ``column`` names the series (``t``, ``u``, ``y`` as
+    :func:`pidpole_core.plants.identification.identify` takes them), ``problem`` what is wrong.
+
+    Examples
+    --------
+    >>> str(DataError("u", "the input is constant"))
+    'u: the input is constant'
+    """
+
+    def __init__(self, column: str, problem: str) -> None:
+        super().__init__(f"{column}: {problem}")
+        self.column = column
         self.problem = problem

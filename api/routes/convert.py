@@ -9,9 +9,18 @@ from fastapi import APIRouter
 from pidpole_core.implement.forms import convert
 from pidpole_core.serialize import jsonable
 
-from ..answers import unprocessable
+from ..answers import invalid
 from ..deps import AUTH_RESPONSES, BUSY_RESPONSES, ComputeSlot, OwnerDep
 from ..schemas import ConvertIn
+
+#: the request's fields of convert()'s parameters (the library spells them as the literature)
+FIELDS: dict[str, tuple[str | int, ...]] = {
+    "N": ("filter_n",),
+    "Tf": ("filter_tf",),
+    "Ts": ("ts",),
+    "method": ("discretization",),
+    **{g: ("gains", g) for g in ("Kp", "Ki", "Kd")},
+}
 
 router = APIRouter(prefix="/v1", tags=["convert"], responses=AUTH_RESPONSES | BUSY_RESPONSES)
 
@@ -40,6 +49,6 @@ def convert_gains(body: ConvertIn, _owner: OwnerDep) -> dict[str, Any]:
             proportional_band=body.proportional_band,
         )
     except ValueError as exc:
-        raise unprocessable(("body",), str(exc)) from None
+        raise invalid(exc, FIELDS) from None
     out: dict[str, Any] = jsonable(doc)
     return out

@@ -10,9 +10,16 @@ from pidpole_core import evaluate
 from pidpole_core.implement.forms import filter_time
 from pidpole_core.serialize import jsonable
 
-from ..answers import unprocessable
+from ..answers import invalid
 from ..deps import AUTH_RESPONSES, BUSY_RESPONSES, ComputeSlot, OwnerDep
 from ..schemas import EvaluateIn
+
+#: the request's fields of the library's parameters (the filter and the plant's)
+FIELDS: dict[str, tuple[str | int, ...]] = {
+    "N": ("filter_n",),
+    "Tf": ("filter_tf",),
+    **{p: ("plant", p) for p in ("K", "L", "T", "zeta")},
+}
 
 router = APIRouter(prefix="/v1", tags=["evaluate"], responses=AUTH_RESPONSES | BUSY_RESPONSES)
 
@@ -38,5 +45,5 @@ def evaluate_gains(body: EvaluateIn, _owner: OwnerDep) -> dict[str, Any]:
             setpoint_weights=(weights[0], weights[1]),
         )
     except ValueError as exc:
-        raise unprocessable(("body",), str(exc)) from None
+        raise invalid(exc, FIELDS) from None
     return jsonable(ev.to_dict())

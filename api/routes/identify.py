@@ -13,19 +13,13 @@ from starlette.concurrency import run_in_threadpool
 from pidpole_core.plants.identification import identify, parse_csv
 from pidpole_core.serialize import jsonable
 
-from ..answers import unprocessable
+from ..answers import invalid, unprocessable
 from ..deps import AUTH_RESPONSES, BUSY_RESPONSES, ComputeSlot, OwnerDep, SettingsDep
 from ..schemas import IdentificationOut, IdentifyIn
 
 router = APIRouter(prefix="/v1", tags=["identify"], responses=AUTH_RESPONSES | BUSY_RESPONSES)
 
 _CSV_SCHEMA = {"type": "string", "description": "CSV with a header row naming the columns"}
-
-
-def _field_of(message: str) -> str:
-    """The body field an identification error names (``t:``, ``u:``, ``y:``), else the body."""
-    head = message.split(":", 1)[0]
-    return head if head in ("t", "u", "y") else ""
 
 
 @router.post(
@@ -88,7 +82,6 @@ async def identify_model(
     try:
         result = await run_in_threadpool(identify, t, u, y, structure=structure)
     except ValueError as exc:
-        field = _field_of(str(exc))
-        raise unprocessable(("body", field) if field else ("body",), str(exc)) from None
+        raise invalid(exc) from None
     doc: dict[str, Any] = jsonable(result.to_dict())
     return doc

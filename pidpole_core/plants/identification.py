@@ -34,7 +34,7 @@ from scipy.optimize import least_squares
 
 from .._text import short
 from ..choices import STRUCTURES
-from ..exceptions import OptionError
+from ..exceptions import DataError, OptionError
 from .plant import SOPTD
 
 __all__ = ["Identification", "identify", "parse_csv", "read_csv", "simulate", "step_response"]
@@ -214,12 +214,12 @@ def _check_data(t: ArrayLike, u: ArrayLike, y: ArrayLike) -> tuple[np.ndarray, .
         try:
             a = np.asarray(v, dtype=float)
         except (TypeError, ValueError):
-            raise ValueError(f"{name}: not numbers") from None
+            raise DataError(name, "not numbers") from None
         if a.ndim != 1:
-            raise ValueError(f"{name}: must be one column of numbers")
+            raise DataError(name, "must be one column of numbers")
         bad = np.flatnonzero(~np.isfinite(a))
         if bad.size:
-            raise ValueError(f"{name}: row {int(bad[0]) + 1} is not a finite number")
+            raise DataError(name, f"row {int(bad[0]) + 1} is not a finite number")
         arrays.append(a)
     ta, ua, ya = arrays
     if not ta.size == ua.size == ya.size:
@@ -228,9 +228,9 @@ def _check_data(t: ArrayLike, u: ArrayLike, y: ArrayLike) -> tuple[np.ndarray, .
         raise ValueError(f"at least 10 samples are needed for 5 parameters, got {ta.size}")
     back = np.flatnonzero(np.diff(ta) <= 0)
     if back.size:
-        raise ValueError(f"t: time must increase, row {int(back[0]) + 2} does not")
+        raise DataError("t", f"time must increase, row {int(back[0]) + 2} does not")
     if np.all(ua == ua[0]):
-        raise ValueError("u: the input is constant; a model needs an input change")
+        raise DataError("u", "the input is constant; a model needs an input change")
     return ta, ua, ya
 
 
@@ -393,7 +393,7 @@ def _identify(ta: np.ndarray, ua: np.ndarray, ya: np.ndarray, structure: str) ->
     first_change = float(ta[np.flatnonzero(np.diff(ua))[0] + 1])
     span = float(ta[-1] - first_change)
     if span <= 0:
-        raise ValueError("u: the input changes only at the last sample")
+        raise DataError("u", "the input changes only at the last sample")
     dt_min = float(np.min(np.diff(ta)))
     lo_T, hi_T = dt_min / 20.0, 20.0 * (ta[-1] - ta[0])
     L_max = 0.9 * span

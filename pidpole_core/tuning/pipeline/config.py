@@ -160,5 +160,5 @@ def _unique_choices(name: str, values: Iterable[str], allowed: Sequence[str]) ->
         raise OptionError(name, f"must name at least one of {', '.join(allowed)}")
     for v in values:
         if v not in allowed:
-            raise ValueError(f"{name}: unknown value {v!r}; allowed: {', '.join(allowed)}")
+            raise OptionError(name, f"has an unknown value {v!r}; allowed: {', '.join(allowed)}")
     return tuple(dict.fromkeys(values))
