@@ -89,8 +89,8 @@ class Dispatcher(Protocol):
 
 class BaseDispatcher:
     """The shared part: each unit's task id is stored
-    (:func:`pidpole.services.units.record_dispatch`)
-    before its message is sent; subclasses send (:meth:`_send`)."""
+    (:func:`pidpole.services.units.record_dispatch`) before its message is sent; subclasses
+    send (:meth:`_send`)."""
 
     kind = "base"
 

@@ -110,9 +110,8 @@ class Job(Base):
     # is done; stage "summarising" while the shards' summaries run, "final" once claimed
     plan: Mapped[dict | None] = mapped_column(JSON(none_as_null=True), nullable=True)
     reduce_stage: Mapped[str | None] = mapped_column(String(16), nullable=True)
-    # recovery (pidpole.services.recovery): when work of this job was first found lost since its
-    # last
-    # progress, and how many units of work were re-dispatched in all
+    # recovery (pidpole.services.recovery): when work of this job was first found lost since
+    # its last progress, and how many units of work were re-dispatched in all
     stalled_since: Mapped[datetime | None] = mapped_column(UTCDateTime(), nullable=True)
     recoveries: Mapped[int] = mapped_column(Integer, default=0, server_default="0")
 

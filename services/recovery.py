@@ -2,13 +2,11 @@
 or running, and whatever is neither is dispatched again.
 
 Every unit of work is idempotent (:mod:`pidpole.services.steps`), so dispatching one twice costs
-time,
-never a wrong or duplicated result. A sweep:
+time, never a wrong or duplicated result. A sweep:
 
-1. takes the executor's :class:`~pidpole.services.dispatch.Census` (the task ids in the broker's
-queues
-   and those delivered to workers; ``None`` when the broker does not answer: then it does
-   nothing);
+1. takes the executor's :class:`~pidpole.services.dispatch.Census` (the task ids in the
+   broker's queues and those delivered to workers; ``None`` when the broker does not answer:
+   then it does nothing);
 2. lists the units each active job and study still needs, from the database alone: shards not
    sampled, summaries not stored, a reduction whose result is not stored;
 3. keeps those alive: queued; delivered and heartbeating (or delivered less than

@@ -4,9 +4,8 @@ A unit is one idempotent step of a job or a study: a shard's sampling (``shard``
 part of the reduction (``summary``), a job's reduction (``reduce``, planning or finishing) or a
 study's reduction (``study``). Before a message is sent for a unit, :func:`record_dispatch`
 stores its task id in the ``tasks`` table; while a unit runs, :func:`heartbeat` refreshes its
-``heartbeat_at``. The recovery sweep (:mod:`pidpole.services.recovery`) compares these rows with
-what
-the broker holds to find work that is neither queued nor running.
+``heartbeat_at``. The recovery sweep (:mod:`pidpole.services.recovery`) compares these rows
+with what the broker holds to find work that is neither queued nor running.
 """
 
 from __future__ import annotations
@@ -55,7 +54,7 @@ class Unit:
         if self.kind == "shard":
             return f"shard {self.index}"
         if self.kind == "summary":
-            return f"reduce (shard {self.index})"
+            return f"summary of shard {self.index}"
         return "study reduce" if self.kind == "study" else "reduce"
 
 

@@ -5,8 +5,8 @@ Delivery is at-least-once (``acks_late``, ``reject_on_worker_lost``, prefetch 1)
 is idempotent, so a redelivery never duplicates points or results. A step retries through a
 database or broker outage with capped, jittered backoff for up to ``outage_tolerance`` seconds,
 then gives up; every worker's main process runs the recovery sweep
-(:mod:`pidpole.services.recovery`),
-which dispatches again what was given up, lost by the broker or held by a dead worker.
+(:mod:`pidpole.services.recovery`), which dispatches again what was given up, lost by the broker
+or held by a dead worker.
 """
 
 from __future__ import annotations

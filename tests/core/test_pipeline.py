@@ -305,7 +305,7 @@ def test_design_reports_the_reduction_steps_and_they_change_nothing():
     told = design(plant, 20_000, 3, preset="published", stage=seen.append)
     plain = design(plant, 20_000, 3, preset="published")
     live = [pt for pt, kf in plain.selected.items() if kf is not None]
-    expected = ["point summaries"]
+    expected = ["summaries"]
     for pt in live:
         expected += [f"modality check, {pt} poles", f"measures, {pt} poles"]
     assert seen == expected

@@ -324,7 +324,7 @@ def reduce_shards(
     merged = merge_shards(config, shards)
     plan = reduction_plan(config, merged)
     if stage is not None:
-        stage("point summaries")
+        stage("summaries")
     summaries = []
     for shard in sorted(shards, key=lambda s: s.first_block):
         a, b = shard.first_block, shard.last_block
