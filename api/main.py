@@ -84,15 +84,20 @@ def parse_problem(cause: BaseException | None) -> str:
         return "the body is nested too deeply to be read as JSON"
     if isinstance(cause, UnicodeDecodeError):
         return "the body is not valid UTF-8"
-    if isinstance(cause, ValueError) and "digits" in str(cause):
+    if type(cause) is ValueError:
+        # json.loads raises JSONDecodeError for bad syntax (FastAPI answers that itself); a
+        # plain ValueError is int()'s limit on the digits of a number
         return "a number in the body has too many digits (at most 4300)"
     return "the body could not be read as JSON"
 
 
 def database_problem(exc: BaseException) -> str:
     """What is wrong with the database, in one line for users (no internals)."""
-    text = str(getattr(exc, "orig", None) or exc).lower()
-    if "no such table" in text or ("relation" in text and "does not exist" in text):
+    orig = getattr(exc, "orig", None) or exc
+    # PostgreSQL says which error by its SQLSTATE (42P01: undefined table); SQLite's driver
+    # has no code for it, only its message
+    undefined = getattr(orig, "sqlstate", None) == "42P01"
+    if undefined or "no such table" in str(orig).lower():
         return "the database has no pidpole schema: run `pidpole migrate`"
     return "the database is unavailable; try again shortly"
 
@@ -136,8 +141,9 @@ def create_app(settings: Settings | None = None, *, migrate: bool | None = None)
     @app.exception_handler(StarletteHTTPException)
     async def _http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
         headers = dict(exc.headers or {})
-        if exc.status_code == 400 and "parsing the body" in str(exc.detail):
-            # an unparsable body is malformed input like any other: 422 naming the body
+        if exc.status_code == 400 and exc.__cause__ is not None:
+            # FastAPI's "error parsing the body" (raised from the parser's error; ours are raised
+            # from None): malformed input like any other, 422 naming the body
             detail = [
                 {"loc": ["body"], "msg": parse_problem(exc.__cause__), "type": "json_invalid"}
             ]

@@ -15,7 +15,7 @@ loop, batched over the plants instead of one evaluation per grid point:
   relative of the supremum (evaluate polishes further, to ~1e-14);
 * the margins and ``Jinfu`` (a time-domain peak) by evaluate's own per-plant code.
 
-tests/core/test_batch.py checks every key against :func:`evaluate` plant by plant.
+tests/core/analysis/test_batch.py checks every key against :func:`evaluate` plant by plant.
 """
 
 from __future__ import annotations

@@ -6,10 +6,10 @@ overhead, which made the check 3x the cost of sampling a 1e5-sample design. This
 the same algorithm with numba: greedy k-means++ seeding from the random numbers scikit-learn
 draws (taken from numpy's ``RandomState`` in the same order), Lloyd iterations with its
 stopping rules and empty-cluster relocation, the restart of least inertia kept as it keeps
-it. On the same input it returns scikit-learn's labels and centres (tests/core/test_kmeans.py
-compares them) in a fifth of the time. :func:`silhouette_scores` scores several labellings of
-one sample computing each pair's distance once (``sklearn.metrics.silhouette_score``'s values
-to rounding).
+it. On the same input it returns scikit-learn's labels and centres
+(tests/core/tuning/test_clustering.py compares them) in a fifth of the time.
+:func:`silhouette_scores` scores several labellings of one sample computing each pair's
+distance once (``sklearn.metrics.silhouette_score``'s values to rounding).
 """
 
 from __future__ import annotations

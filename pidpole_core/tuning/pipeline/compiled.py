@@ -6,10 +6,10 @@ reassociation): ``(m wc)^2`` is a product like numpy's square, the coefficient p
 from ``0.0 +`` as :func:`pidpole_core.tuning.matching._polymul` does, the least-squares numerator
 adds its
 terms from ``0.0`` in the same order, and the Routh recurrence is
-:func:`pidpole_core.analysis.stability._routh_columns` element by element. So the gains are the same
-bits and the stable masks the same booleans; ``tests/core/test_compiled.py`` checks it against
-the numpy path over random plants, boxes, seeds and orders. Sums of the stable gains are left
-to numpy (its pairwise summation defines them).
+:func:`pidpole_core.analysis.stability._routh_columns` element by element. So the gains are the
+same bits and the stable masks the same booleans; ``tests/core/tuning/test_compiled.py`` checks
+it against the numpy path over random plants, boxes, seeds and orders. Sums of the stable gains
+are left to numpy (its pairwise summation defines them).
 
 Compiled on first use and cached on disk (``cache=True``): the first process after an
 installation pays the compilation (a few seconds), later ones load it. The kernel releases the

@@ -20,7 +20,7 @@ from pidpole.api.main import create_app
 from pidpole.services.settings import Settings
 from pidpole_core import design, test_bench
 
-from .helpers import PIDPOLE, BlackHole, serve_live, service_env, wait_finished
+from ..helpers import PIDPOLE, BlackHole, serve_live, service_env, wait_finished
 
 SMALL = {"plant": {"name": "G5"}, "samples": 200_000, "seed": 7, "preset": "published"}
 

@@ -23,7 +23,7 @@ from pidpole_core import design, test_bench
 from pidpole_core.serialize import jsonable
 from tests.helpers import require
 
-from .helpers import RedisProcess, TcpProxy, Worker, service_env, wait_finished
+from ..helpers import RedisProcess, TcpProxy, Worker, service_env, wait_finished
 
 G9 = {"plant": {"name": "G9"}, "seed": 3, "preset": "published"}
 FAST = dict(sweep_interval=0.5, heartbeat_interval=0.5, heartbeat_timeout=4.0)

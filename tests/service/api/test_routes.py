@@ -17,7 +17,7 @@ from pidpole.services.settings import Settings
 from pidpole_core import design, test_bench
 from pidpole_core.serialize import jsonable
 
-from .helpers import wait_finished
+from ..helpers import wait_finished
 
 SMALL = {"plant": {"name": "G5"}, "samples": 200_000, "seed": 7, "preset": "published"}
 

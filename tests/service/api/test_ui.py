@@ -17,9 +17,9 @@ from pidpole.api.main import create_app
 from pidpole.services.settings import Settings
 from tests.helpers import require
 
-from .helpers import serve_live
+from ..helpers import serve_live
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 ARTIFACTS = Path(os.environ.get("PIDPOLE_TEST_ARTIFACTS", ROOT / ".artifacts")) / "ui"
 CHROMIUM, DRIVER = shutil.which("chromium"), shutil.which("chromedriver")
 

@@ -25,7 +25,7 @@ from schemathesis.specs.openapi.checks import (
 from pidpole.api.main import create_app
 from pidpole.services.settings import Settings
 
-from .helpers import serve_live
+from ..helpers import serve_live
 
 _DB = Path(tempfile.mkdtemp(prefix="pidpole-contract-")) / "contract.db"
 # keys configured: the contract includes "no key, no access" (schemathesis checks it)

@@ -144,7 +144,7 @@ def test_workers_never_import_the_api():
 
 def test_the_layer_scan_resolves_relative_imports():
     # a negative control: ``from ..api import x`` in services/ is pidpole.api.x
-    path = ROOT / "tests" / "core" / "_probe_relative.py"
+    path = ROOT / "tests" / "_probe_relative.py"
     path.write_text("from ..api.main import create_app\n", encoding="utf-8")
     try:
         assert "pidpole.api.main" in _imported_modules(path, "pidpole.services")

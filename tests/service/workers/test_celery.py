@@ -13,7 +13,7 @@ from pidpole.services.settings import Settings
 from pidpole_core import design, test_bench
 from pidpole_core.serialize import jsonable
 
-from .helpers import Worker, service_env, wait_finished
+from ..helpers import Worker, service_env, wait_finished
 
 JOB = {"plant": {"name": "G9"}, "samples": 1_000_000, "seed": 3, "preset": "published"}
 

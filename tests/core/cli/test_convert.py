@@ -1,0 +1,34 @@
+"""``pidpole convert`` (:mod:`pidpole_core.cli.convert`), run as users run it."""
+
+import json
+
+import pytest
+
+from ._run import assert_usage_error, run
+
+
+def test_convert_json_and_text():
+    out = run("convert", "--gains", "2", "0.5", "1", "--filter-n", "10", "--ts", "0.1", "--json")
+    assert out.returncode == 0, out.stderr
+    doc = json.loads(out.stdout)
+    assert set(doc) == {"parallel", "standard", "series", "series_note", "Tf", "units", "discrete"}
+    assert doc["standard"] == {"Kc": 2.0, "Ti": 4.0, "Td": 0.5} and doc["Tf"] == pytest.approx(0.05)
+    assert set(doc["discrete"]) == {"Ts", "method", "b", "a", "position", "velocity"}
+    assert doc["discrete"]["a"][0] == 1.0 and len(doc["discrete"]["b"]) == 3
+    text = run("convert", "--gains", "1", "1", "1")
+    assert text.returncode == 0 and "series    none: no series form" in text.stdout
+
+
+@pytest.mark.parametrize(
+    "args, fragment",
+    [
+        (["convert", "--gains", "0", "1", "1"], "Kp != 0"),
+        (["convert", "--gains", "1", "1", "1", "--ts", "0.1", "--discretization", "forward"],
+         "not causal"),
+        (["convert", "--gains", "1", "1", "1", "--filter-n", "5", "--filter-tf", "1"],
+         "not allowed with"),
+        (["convert", "--gains", "1", "1", "1", "--ts", "-1"], "Ts"),
+    ],
+)  # fmt: skip
+def test_convert_bad_input_exit_2(args, fragment):
+    assert_usage_error(run(*args), fragment)

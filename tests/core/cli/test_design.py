@@ -1,0 +1,196 @@
+"""``pidpole design``, ``compare`` and ``plot`` (:mod:`pidpole_core.cli.design`),
+run as users run them."""
+
+import json
+
+import pytest
+
+from pidpole_core import design, test_bench
+from tests.helpers import DESIGN_KEYS, ROBUST_KEYS
+
+from ._run import assert_usage_error, run
+
+
+def test_design_json_document():
+    out = run(
+        "design",
+        "--plant",
+        "G5",
+        "--samples",
+        "30000",
+        "--seed",
+        "4",
+        "--preset",
+        "published",
+        "--json",
+    )
+    assert out.returncode == 0, out.stderr
+    doc = json.loads(out.stdout)
+    assert set(doc) == DESIGN_KEYS
+    assert doc["plant"]["name"] == "G5" and doc["samples"] == 30000 and doc["seed"] == 4
+    assert doc["pade_order"] == 3 and doc["formulas"] == "derived"
+    assert (
+        set(doc["counts"])
+        == set(doc["selected"])
+        == set(doc["robust"])
+        == {"complex", "real", "mixed"}
+    )
+    assert set(doc["robust"]["real"]) == ROBUST_KEYS
+    # the CLI is the library: same numbers
+    lib = design(test_bench()["G5"], 30000, 4, preset="published").to_dict()
+    assert doc["counts"] == lib["counts"] and doc["robust"] == lib["robust"]
+
+
+def test_shards_threads_and_kernels_do_not_change_the_cli_result():
+    base = ["design", "--plant", "G9", "--samples", "140000", "--seed", "2", "--json"]
+    one = json.loads(run(*base, "--shards", "1").stdout)
+    seven = json.loads(run(*base, "--shards", "7").stdout)
+    threads = json.loads(run(*base, "--threads", "2").stdout)
+    numpy_path = json.loads(run(*base, "--threads", "2", env={"PIDPOLE_KERNEL": "numpy"}).stdout)
+    compiled = json.loads(run(*base, env={"PIDPOLE_KERNEL": "numba"}).stdout)
+    for doc in (one, seven, threads, numpy_path, compiled):
+        doc.pop("timing")
+    assert one == seven == threads == numpy_path == compiled
+
+
+def test_explicit_plant_and_ranges():
+    out = run(
+        "design",
+        "--K",
+        "1",
+        "--L",
+        "1",
+        "--T",
+        "1",
+        "--zeta-ol",
+        "1",
+        "--samples",
+        "5000",
+        "--m",
+        "0.5",
+        "4",
+        "--zeta-cl",
+        "0.5",
+        "2",
+        "--omega-cl",
+        "0.1",
+        "1",
+        "--pole-types",
+        "real",
+        "--kp-from",
+        "s1,lsq",
+        "--json",
+    )
+    assert out.returncode == 0, out.stderr
+    doc = json.loads(out.stdout)
+    assert doc["plant"]["name"] is None
+    assert doc["design_space"] == {"m": [0.5, 4.0], "zeta_cl": [0.5, 2.0], "omega_cl": [0.1, 1.0]}
+    assert set(doc["counts"]) == {"real"} and set(doc["counts"]["real"]) == {"s1", "lsq"}
+
+
+def test_table_output_is_readable():
+    out = run("design", "--plant", "G2", "--samples", "20000", "--preset", "published")
+    assert out.returncode == 0
+    assert "robust gains" in out.stdout and "complex" in out.stdout
+
+
+@pytest.mark.parametrize(
+    "args, fragment",
+    [
+        (["design", "--plant", "G10"], "unknown plant"),
+        (["design", "--K", "1", "--L", "1"], "missing"),
+        (["design", "--K", "0", "--L", "1", "--T", "1", "--zeta-ol", "1"], "K must be non-zero"),
+        (["design", "--plant", "G1", "--K", "1"], "not both"),
+        (["design", "--plant", "G1", "--samples", "0"], "--samples"),
+        (["design", "--plant", "G1", "--samples", "ten"], "not a whole number"),
+        (["design", "--plant", "G1", "--m", "5", "1"], "inverted"),
+        (["design", "--plant", "G1", "--omega-cl", "nan", "1"], "finite"),
+        (["design", "--plant", "G1", "--pole-types", "imaginary"], "--pole-types"),
+        (["design", "--plant", "G1", "--kp-from", "s7"], "--kp-from"),
+        (["design", "--plant", "G1", "--pade-order", "0"], "--pade-order must be >= 1"),
+        (["study", "--samples", "0"], "--samples must be >= 1"),
+        (["design", "--plant", "G1", "--samples", "12.5"], "not a whole number"),
+        (["design", "--K", "1", "--L", "-1", "--T", "1", "--zeta-ol", "1"], "--L must be > 0"),
+        (["design", "--K", "1", "--L", "0", "--T", "1", "--zeta-ol", "1"], "--L must be > 0"),
+        (["design", "--plant", "G1", "--formulas", "printed", "--pade-order", "5"], "order 3"),
+        (["design", "--plant", "G1", "--shards", "0"], "--shards"),
+        (["design", "--plant", "G1", "--threads", "0"], "--threads"),
+        (["frobnicate"], "invalid choice"),
+    ],
+)
+def test_bad_input_exits_2_with_one_line(args, fragment):
+    out = run(*args)
+    assert out.returncode == 2
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1, out.stderr
+    assert lines[0].startswith("pidpole: error:") and fragment in lines[0]
+    assert "Traceback" not in out.stderr
+
+
+def test_design_json_gains_measures_per_robust_entry():
+    out = run(
+        "design",
+        "--plant",
+        "G5",
+        "--samples",
+        "20000",
+        "--preset",
+        "published",
+        "--stability",
+        "exact",
+        "--json",
+    )
+    doc = json.loads(out.stdout)
+    assert doc["stability"] == "exact"
+    measures = doc["robust"]["real"]["measures"]
+    assert {"stable", "Ms", "Gm", "exact"} <= set(measures)
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["responses", "--gains", "0.5", "0.3", "0.2", "--baselines"],
+        ["pole-zero", "--gains", "0.5", "0.3", "0.2"],
+        [
+            "responses",
+            "--gains",
+            "0.5",
+            "0.3",
+            "0.2",
+            "--u-limits",
+            "-1.5",
+            "1.5",
+            "--setpoint-weights",
+            "1",
+            "0",
+            "--anti-windup",
+            "conditional",
+        ],
+        ["region", "--samples", "20000", "--preset", "published"],
+        ["contours", "--gains", "0.5", "0.3", "0.2", "--grid", "3", "--measure", "Jinfd"],
+    ],
+)
+@pytest.mark.parametrize("suffix", [".png", ".svg"])
+def test_plot_writes_figures(tmp_path, args, suffix):
+    target = tmp_path / f"fig{suffix}"
+    out = run("plot", args[0], "--plant", "G5", *args[1:], "--out", str(target))
+    assert out.returncode == 0, out.stderr
+    assert target.stat().st_size > 5000
+
+
+def test_design_to_a_robustness_target():
+    out = run("design", "--plant", "G5", "--samples", "50000", "--seed", "1", "--preset",
+              "published", "--max-ms", "1.6", "--json")  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    doc = json.loads(out.stdout)
+    assert doc["max_ms"] == 1.6 and doc["robust"]["real"]["measures"]["exact"]["Ms"] <= 1.6
+    text = run("design", "--plant", "G5", "--samples", "20000", "--max-ms", "1.6", "--min-pm", "45")
+    assert text.returncode == 0 and "targets Ms <= 1.6, Pm >= 45 deg" in text.stdout
+    assert_usage_error(run("design", "--plant", "G5", "--max-ms", "0.5"), "--max-ms")
+
+
+def test_a_design_without_stable_samples_says_what_to_try():
+    out = run("design", "--plant", "G3", "--samples", "1000")  # the stated box
+    assert out.returncode == 0
+    hint = [line for line in out.stdout.splitlines() if line.startswith("hint")]
+    assert hint and "--preset published" in hint[0] and "--samples" in hint[0]

@@ -1,0 +1,100 @@
+"""``pidpole identify`` and ``reduce`` (:mod:`pidpole_core.cli.identify`), run as users run them."""
+
+import json
+
+import pytest
+
+from pidpole_core import test_bench
+
+from ._run import assert_usage_error, run
+
+
+def _write_step_test(path, plant, columns=("time_s", "CV", "PV"), noise=0.005, seed=0):
+    import numpy as np
+
+    from pidpole_core.plants.identification import simulate
+
+    rng = np.random.default_rng(seed)
+    t = np.arange(0.0, 60.0, 0.1)
+    u = 20.0 + np.where(t >= 5.0, 2.0, 0.0)
+    y = simulate(plant, t, u, y0=50.0) + rng.normal(0.0, noise, t.size)
+    rows = "\n".join(f"{a:.2f},{b:.3f},{c:.6f}" for a, b, c in zip(t, u, y, strict=True))
+    path.write_text(",".join(columns) + "\n" + rows + "\n", encoding="utf-8")
+
+
+def test_identify_json_text_plot_and_the_model_in_design(tmp_path):
+    plant = test_bench()["G4"]
+    data = tmp_path / "step.csv"
+    _write_step_test(data, plant)
+    cols = ["--time", "time_s", "--input", "CV", "--output", "PV"]
+    out = run("identify", str(data), *cols, "--json")
+    assert out.returncode == 0, out.stderr
+    doc = json.loads(out.stdout)
+    assert set(doc) == {
+        "plant", "dc_gain", "structure", "lags", "stderr", "ci95", "fit", "n", "offsets",
+        "warnings",
+    }  # fmt: skip
+    assert set(doc["plant"]) == set(doc["stderr"]) - {"dc_gain"} == {"K", "L", "T", "zeta"}
+    assert doc["n"] == 600 and doc["structure"] == "underdamped"
+    lo, hi = doc["ci95"]["L"]
+    assert lo <= plant.L <= hi and abs(doc["dc_gain"] - plant.dc_gain) < 0.01
+    model = tmp_path / "model.json"
+    model.write_text(out.stdout, encoding="utf-8")
+    text = run("identify", str(data), *cols, "--plot", str(tmp_path / "fit.png"))
+    assert text.returncode == 0, text.stderr
+    assert "NRMSE" in text.stdout and "±" in text.stdout
+    assert (tmp_path / "fit.png").stat().st_size > 20000
+    # the identified model feeds the other commands
+    designed = run("design", "--model", str(model), "--samples", "20000", "--json")
+    assert designed.returncode == 0, designed.stderr
+    assert json.loads(designed.stdout)["plant"]["L"] == doc["plant"]["L"]
+    metrics = run("metrics", "--model", str(model), "--gains", "0.5", "0.3", "0.2", "--json")
+    assert metrics.returncode == 0 and json.loads(metrics.stdout)["plant"]["K"] == doc["plant"]["K"]
+
+
+def test_reduce_by_the_half_rule():
+    import numpy as np
+
+    den = np.polymul(np.polymul([1.0, 1.0], [0.2, 1.0]), np.polymul([0.04, 1.0], [0.008, 1.0]))
+    out = run("reduce", "--num", "1", "--den", *map(str, den), "--delay", "0.5", "--json")
+    assert out.returncode == 0, out.stderr
+    doc = json.loads(out.stdout)
+    # Skogestad (2003), Example E1, plus the plant's own 0.5 of dead time
+    assert doc["lags"] == pytest.approx([1.0, 0.22]) and doc["delay"] == pytest.approx(0.528)
+
+
+@pytest.mark.parametrize(
+    "content, args, fragment",
+    [
+        ("t,u,y\n0,0,0\n1,x,0\n", [], "column 'u', row 3"),
+        ("t,u,y\n" + "".join(f"{k},1,0\n" for k in range(20)), [], "u: the input is constant"),
+        ("t,u,y\n" + "".join(f"{k % 5},{k % 2},0\n" for k in range(20)), [], "time must increase"),
+        ("a,b,c\n1,2,3\n", [], "no column 't'"),
+        ("t,u,y\n0,0,0\n1,1,0\n", [], "at least 10 samples"),
+        ("t,u,y\n0,0,0\n", ["--plot", "x.gif"], "--plot"),
+    ],
+)
+def test_identify_bad_data_exits_2_naming_the_column_or_row(tmp_path, content, args, fragment):
+    data = tmp_path / "bad.csv"
+    data.write_text(content, encoding="utf-8")
+    assert_usage_error(run("identify", str(data), *args), fragment)
+
+
+@pytest.mark.parametrize(
+    "args, fragment",
+    [
+        (["identify", "/nonexistent.csv"], "No such file"),
+        (["reduce", "--num", "1", "--den", "1", "1", "0"], "integrator"),
+        (["design", "--model", "/nonexistent.json"], "--model"),
+        (["design", "--model", "README.md"], "not a model document"),
+        (["design", "--model", "x.json", "--plant", "G1"], "one of --plant, --model"),
+    ],
+)
+def test_reduce_and_model_bad_input_exit_2(args, fragment):
+    assert_usage_error(run(*args), fragment)
+
+
+def test_a_model_file_of_the_wrong_shape_exits_2(tmp_path):
+    path = tmp_path / "model.json"
+    path.write_text('{"plant": [1, 1, 1, 1]}', encoding="utf-8")
+    assert_usage_error(run("design", "--model", str(path)), "not a model document")

@@ -1,0 +1,64 @@
+"""The ``pidpole`` command itself (:mod:`pidpole_core.cli`): help, errors, progress, inputs."""
+
+import json
+
+from ._run import run
+
+
+def test_help_lists_the_options():
+    out = run("design", "--help")
+    assert out.returncode == 0
+    for opt in (
+        "--plant",
+        "--samples",
+        "--seed",
+        "--preset",
+        "--pole-types",
+        "--kp-from",
+        "--formulas",
+        "--pade-order",
+        "--shards",
+        "--json",
+    ):
+        assert opt in out.stdout
+
+
+def test_progress_is_plain_lines_when_stderr_is_not_a_terminal(capsys):
+    from pidpole_core.cli._output import LineProgress
+
+    bar = LineProgress("sampling", "block", quiet=0.0, every=0.0)
+    bar.total = 4
+    for _ in range(4):
+        bar.update(1)
+    bar.close()
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert lines[0].startswith("pidpole: sampling: 1/4 blocks (25 %)")
+    assert lines[-1].endswith("done") and "4/4 blocks (100 %)" in lines[-1]
+    quiet = LineProgress("sampling", "block")  # short work says nothing
+    quiet.update(1)
+    quiet.close()
+    assert capsys.readouterr().err == ""
+
+
+def test_new_users_inputs_are_taken_as_meant():
+    # issue 17: `--plant g5` and `--samples 1e4` are G5 and 10000
+    lower = json.loads(run("design", "--plant", "g5", "--samples", "1e4", "--json").stdout)
+    exact = json.loads(run("design", "--plant", "G5", "--samples", "10000", "--json").stdout)
+    for doc in (lower, exact):
+        doc.pop("timing")
+    assert lower == exact and lower["samples"] == 10000
+
+
+def test_bare_pidpole_lists_the_commands_one_line_each():
+    out = run()
+    assert out.returncode == 2
+    for command in ("design", "metrics", "robustness", "study", "identify", "convert", "serve",
+                    "worker", "migrate"):  # fmt: skip
+        assert any(line.split()[:1] == [command] for line in out.stderr.splitlines()), command
+
+
+def test_help_texts_are_complete():
+    assert "%%" not in run("robustness", "--help").stdout
+    rule = run("rule", "--help").stdout
+    assert "the pole type whose tuning rule" in rule and "(100000)" in rule
+    assert "Celery log level" in run("worker", "--help").stdout
