@@ -20,6 +20,7 @@ from pydantic import (
 
 from pidpole_core import SOPTD, test_bench
 from pidpole_core._text import short
+from pidpole_core.choices import DEFAULT_KP_FROM, POLE_TYPES
 from pidpole_core.tuning.matching import kp_expressions
 from pidpole_core.tuning.pipeline.config import METHOD_OPTIONS
 from pidpole_core.tuning.sampling import DesignSpace
@@ -113,13 +114,13 @@ def _distinct(values: list[str]) -> list[str]:
 
 PoleTypes = Annotated[
     list[PoleType],
-    Field(default_factory=lambda: ["complex", "real", "mixed"], min_length=1, max_length=3),
+    Field(default_factory=lambda: list(POLE_TYPES), min_length=1, max_length=3),
     AfterValidator(_distinct),
 ]
 KpFrom = Annotated[
     list[KpName],
     Field(
-        default_factory=lambda: ["s1", "s2", "s3", "s4"],
+        default_factory=lambda: list(DEFAULT_KP_FROM),
         min_length=1,
         max_length=14,  # s1..s13 and lsq
         description="Kp expressions: s1..s(r+1) at Padé order r, or lsq",

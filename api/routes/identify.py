@@ -10,6 +10,7 @@ from fastapi import APIRouter, HTTPException, Query, Request, status
 from pydantic import ValidationError
 from starlette.concurrency import run_in_threadpool
 
+from pidpole_core.choices import STRUCTURES
 from pidpole_core.plants.identification import identify, parse_csv
 from pidpole_core.serialize import jsonable
 
@@ -58,8 +59,8 @@ async def identify_model(
         text = raw.decode("utf-8-sig", errors="replace")
         if text.count("\n") > limit + 1:
             raise HTTPException(status.HTTP_413_CONTENT_TOO_LARGE, f"at most {limit} rows")
-        if structure not in ("auto", "overdamped", "underdamped"):
-            raise unprocessable(("query", "structure"), "choose auto, overdamped or underdamped")
+        if structure not in STRUCTURES:
+            raise unprocessable(("query", "structure"), f"choose one of {', '.join(STRUCTURES)}")
         try:
             t, u, y = parse_csv(text, time=time, input=input, output=output)
         except ValueError as exc:
