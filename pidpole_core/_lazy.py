@@ -14,9 +14,10 @@ def install_lazy_exports(package: str, exports: dict[str, str]) -> None:
     """Make ``package`` import each name of ``exports`` (name -> relative module, e.g.
     ``".plant"``) on first use.
 
-    Where a name is also a submodule's (``responses``, ``compare``, ``study``), the function
-    keeps the name, as an eager ``from .responses import responses`` did: the import system's
-    binding of the submodule to the package is not stored over it.
+    No module of the core shares a name with a function any more, but the deprecated module
+    paths do (``pidpole_core.responses`` was the module of :func:`responses`): importing one
+    must not store the module over the function, so the import system's binding of a
+    submodule to an exported name is dropped.
     """
 
     class LazyModule(types.ModuleType):

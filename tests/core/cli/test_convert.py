@@ -27,7 +27,7 @@ def test_convert_json_and_text():
          "not causal"),
         (["convert", "--gains", "1", "1", "1", "--filter-n", "5", "--filter-tf", "1"],
          "not allowed with"),
-        (["convert", "--gains", "1", "1", "1", "--ts", "-1"], "Ts"),
+        (["convert", "--gains", "1", "1", "1", "--ts", "-1"], "--ts must be"),
     ],
 )  # fmt: skip
 def test_convert_bad_input_exit_2(args, fragment):

@@ -119,7 +119,7 @@ def test_metrics_with_a_derivative_filter():
     assert doc["Tf"] == pytest.approx(0.8 / 0.5 / 10) and ideal["Tf"] == 0.0
     assert doc["u_kick"] == 0.0 and doc["Jinfu"] == pytest.approx(0.5 + 0.8 / doc["Tf"], rel=1e-6)
     assert doc["exact"]["stable"] and doc["exact"]["Ms"] != ideal["exact"]["Ms"]
-    assert_usage_error(run(*base, "--filter-n", "-1"), "N must be > 0")
+    assert_usage_error(run(*base, "--filter-n", "-1"), "--filter-n must be > 0")
 
 
 def test_robustness_iso_prints_its_grids_in_text_and_checks_the_measure_first():
