@@ -20,8 +20,13 @@ STABILITY_MODES = ("pade", "exact")
 PRESET_NAMES = ("stated", "published")
 
 # identification (pidpole_core.plants)
-#: model structures :func:`pidpole_core.plants.identification.identify` fits
-STRUCTURES = ("auto", "overdamped", "underdamped")
+#: model structures :func:`pidpole_core.plants.identification.identify` fits: the best by
+#: the information criterion, or one lag, two real lags, an underdamped pair
+STRUCTURES = ("auto", "foptd", "overdamped", "underdamped")
+#: delimiters of a log (:mod:`pidpole_core.plants.logs`)
+LOG_DELIMITERS = (",", ";", "tab", "whitespace")
+#: units of a log's numeric time column
+LOG_TIME_UNITS = ("s", "ms", "min", "h")
 
 # implementation (pidpole_core.implement)
 #: discretisations of :func:`pidpole_core.implement.forms.convert`

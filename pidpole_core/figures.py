@@ -359,36 +359,53 @@ def plot_cost(cost: Mapping[str, Any]) -> Figure:
     return fig
 
 
-def plot_identification(result: Identification, title: str = "") -> Figure:
-    """Measured output against the identified model's, the input, and the residuals."""
+def plot_identification(
+    result: Identification,
+    title: str = "",
+    columns: Mapping[str, str] | None = None,
+    time_unit: str = "s",
+) -> Figure:
+    """Measured output against the identified model's, the input, and the residuals; the axes
+    name the log's columns (``columns``: time, input, output) and its time unit."""
+    from .plants.logs import SECONDS
+
+    cols = {"time": "time", "input": "input u", "output": "output y", **(columns or {})}
+    per = SECONDS[time_unit]
     fig = _figure(9, 7.5)
     ax1, ax2, ax3 = fig.subplots(3, 1, sharex=True, height_ratios=[3, 1.2, 1.5])
-    t = result.t
-    ax1.plot(t, result.y, ".", ms=2, color="0.55", label="measured y")
-    g = result.plant
+    t = result.t / per
+    ax1.plot(t, result.y, ".", ms=2, color="0.55", label=f"measured {cols['output']}")
+    par = result.parameters
+    timed = ", ".join(
+        f"{k}={par[k] / per:.4g} {time_unit}" for k in ("L", "tau1", "tau2", "T") if k in par
+    )
+    extra = f", zeta={par['zeta']:.3g}" if "zeta" in par else ""
     ax1.plot(
         t,
         result.fitted,
         "-",
         lw=1.6,
         color="C0",
-        label=f"model: K={g.K:.4g}, L={g.L:.4g}, T={g.T:.4g}, zeta={g.zeta:.4g}",
+        label=f"model: dc gain={par['dc_gain']:.4g}, {timed}{extra}",
     )
-    ax1.set_ylabel("output y")
+    ax1.set_ylabel(cols["output"])
     ax1.legend(fontsize="small", loc="best")
-    head = f"{title}: " if title else ""
-    ax1.set_title(
-        f"{head}SOPTD fit ({result.structure}), NRMSE {result.fit['nrmse']:.2f} %, "
-        f"R² {result.fit['r2']:.4f}"
+    fig.suptitle(
+        f"{title}: {result.structure} fit" if title else f"{result.structure} fit", fontsize=11
     )
-    ax2.step(t, result.u, where="post", color="C1", label="input u")
-    ax2.set_ylabel("input u")
+    ax1.set_title(
+        f"NRMSE {result.fit['nrmse']:.2f} %, R² {result.fit['r2']:.4f}", fontsize="medium"
+    )
+    # from the input before the record (a step at the first row shows as a jump there)
+    u0 = result.offsets["u0"]
+    ax2.step(np.r_[t[0], t], np.r_[u0, result.u], where="post", color="C1", label=cols["input"])
+    ax2.set_ylabel(cols["input"])
     ax2.legend(fontsize="small", loc="best")
     residual = result.y - result.fitted
-    ax3.plot(t, residual, ".", ms=2, color="C3", label="residual y - model")
+    ax3.plot(t, residual, ".", ms=2, color="C3", label="residual (measured - model)")
     ax3.axhline(0.0, color="0.3", lw=0.8)
     ax3.set_ylabel("residual")
-    ax3.set_xlabel("time")
+    ax3.set_xlabel(f"{cols['time']} ({time_unit} from the first row)")
     ax3.legend(fontsize="small", loc="best")
     for ax in (ax1, ax2, ax3):
         ax.grid(alpha=0.3)

@@ -25,6 +25,7 @@ respect to ``(K, L, T, zeta, y0)`` at the optimum, ``s^2 (J'J)^-1``.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -32,15 +33,20 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.optimize import least_squares
 
-from .._text import short
 from ..choices import STRUCTURES
 from ..exceptions import DataError, OptionError
 from .plant import SOPTD
 
-__all__ = ["Identification", "identify", "parse_csv", "read_csv", "simulate", "step_response"]
+__all__ = [
+    "Identification",
+    "StepNotLogged",
+    "identify",
+    "parse_csv",
+    "read_csv",
+    "simulate",
+    "step_response",
+]
 
-#: parameters whose standard errors are reported
-PARAMETERS = ("K", "L", "T", "zeta")
 #: relative standard error above which a parameter is reported as poorly determined
 POORLY_DETERMINED = 0.5
 #: NRMSE (percent) above which the fit is reported as poor
@@ -105,14 +111,17 @@ def _poles(structure: str, a: float, b: float) -> tuple[complex, complex] | tupl
 
 
 def _unit_response(
-    t: np.ndarray, tau: np.ndarray, delta: np.ndarray, poles: tuple[Any, Any]
+    t: np.ndarray, tau: np.ndarray, delta: np.ndarray, poles: tuple[Any, ...]
 ) -> np.ndarray:
-    """Response of a unit-DC-gain second-order lag with ``poles`` to steps ``delta`` at
-    ``tau``, at the times ``t``: ``sum_k delta_k s(t - tau_k)``, ``s(x) = 1 + c1 e^{p1 x} +
-    c2 e^{p2 x}``."""
-    p1, p2 = poles
+    """Response of a unit-DC-gain lag with one or two ``poles`` to steps ``delta`` at
+    ``tau``, at the times ``t``: ``sum_k delta_k s(t - tau_k)``, ``s(x) = 1 - e^{p x}`` for one
+    pole, ``1 + c1 e^{p1 x} + c2 e^{p2 x}`` for two."""
     steps = np.concatenate([[0.0], np.cumsum(delta)])[np.searchsorted(tau, t, side="right")]
     out: np.ndarray
+    if len(poles) == 1:
+        out = steps - _mode_sums(poles[0], tau, delta, t)
+        return out
+    p1, p2 = poles
     if isinstance(p1, complex):
         c1 = p2 / (p1 - p2)
         out = steps + 2.0 * np.real(c1 * _mode_sums(p1, tau, delta, t))
@@ -122,11 +131,14 @@ def _unit_response(
     return out
 
 
-def _events(t: np.ndarray, u: np.ndarray, L: float) -> tuple[np.ndarray, np.ndarray]:
-    """Times and sizes of the input's changes as they reach the plant (delayed by ``L``)."""
-    du = np.diff(u)
-    k = np.flatnonzero(du) + 1
-    return t[k] + L, du[k - 1]
+def _events(
+    t: np.ndarray, u: np.ndarray, L: float, u0: float | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Times and sizes of the input's changes as they reach the plant (delayed by ``L``);
+    ``u0`` is the input before the record (default ``u[0]``: no change at ``t[0]``)."""
+    du = np.diff(u, prepend=u[0] if u0 is None else u0)
+    k = np.flatnonzero(du)
+    return t[k] + L, du[k]
 
 
 def simulate(plant: SOPTD, t: ArrayLike, u: ArrayLike, y0: float = 0.0) -> np.ndarray:
@@ -157,23 +169,85 @@ def step_response(plant: SOPTD, t: ArrayLike) -> np.ndarray:
 
 # -- the fit --------------------------------------------------------------------------------
 
+#: the time constants (or the pair) of each structure, after the gain and the delay
+SHAPES: dict[str, tuple[str, ...]] = {
+    "foptd": ("tau1",),
+    "overdamped": ("tau1", "tau2"),
+    "underdamped": ("T", "zeta"),
+}
+#: an FOPTD model is designed for as an SOPTD whose second lag is this fraction of the first
+FOPTD_SECOND_LAG = 1e-3
+#: |correlation| above which two parameters are reported as trading off
+TRADE_OFF = 0.95
+
+
+def _shape_poles(structure: str, shape: Sequence[float] | np.ndarray) -> tuple[Any, ...]:
+    if structure == "foptd":
+        return (-1.0 / shape[0],)
+    if structure == "overdamped":
+        return _poles("overdamped", shape[0], shape[1])
+    return _poles("underdamped", shape[0], shape[1])
+
+
+@dataclass(frozen=True)
+class _Candidate:
+    """One structure's least-squares fit, with or without a delay."""
+
+    structure: str
+    delayed: bool
+    theta: np.ndarray  # (L,) + shape, or shape alone
+    sse: float
+    kdc: float
+    y0: float
+    n: int
+
+    @property
+    def L(self) -> float:
+        return float(self.theta[0]) if self.delayed else 0.0
+
+    @property
+    def shape(self) -> np.ndarray:
+        return self.theta[1:] if self.delayed else self.theta
+
+    @property
+    def k(self) -> int:
+        """Parameters: the nonlinear ones, the gain and the offset."""
+        return int(self.theta.size) + 2
+
+    @property
+    def bic(self) -> float:
+        return self.n * math.log(max(self.sse, 1e-300) / self.n) + self.k * math.log(self.n)
+
+    def parameters(self) -> dict[str, float]:
+        out = {"dc_gain": self.kdc, "L": self.L}
+        out.update(zip(SHAPES[self.structure], (float(v) for v in self.shape), strict=True))
+        if self.structure == "overdamped" and out["tau2"] > out["tau1"]:
+            out["tau1"], out["tau2"] = out["tau2"], out["tau1"]
+        return out
+
 
 @dataclass
 class Identification:
     """Result of :func:`identify`; ``to_dict()`` is the documented JSON document.
 
-    ``stderr`` and ``ci95`` hold ``K, L, T, zeta`` (and ``dc_gain``); ``lags`` the two time
-    constants of an overdamped fit, ``omega`` and ``zeta`` of an underdamped one. ``fitted`` is
-    the model's output at the sample times.
+    ``parameters`` is the model as the user reads it: ``dc_gain`` (output units per input
+    unit), the delay ``L`` and the lags ``tau1 >= tau2`` (``foptd``: ``tau1``; ``underdamped``:
+    ``T`` and ``zeta``); ``stderr``, ``ci95`` and ``covariance`` are of these (``covariance``
+    with its parameter order). ``plant`` is the SOPTD model the designs take. ``candidates``
+    lists every fitted structure with its BIC; ``fitted`` is the model's output at the samples.
     """
 
     plant: SOPTD
     structure: str
-    stderr: dict[str, float]
-    ci95: dict[str, tuple[float, float]]
+    parameters: dict[str, float]
+    stderr: dict[str, float | None]
+    ci95: dict[str, tuple[float | None, float | None]]
+    covariance: dict[str, Any]
+    candidates: list[dict[str, Any]]
     fit: dict[str, float]
     n: int
     offsets: dict[str, float]
+    sample_interval: float
     warnings: list[str]
     fitted: np.ndarray = field(repr=False)
     t: np.ndarray = field(repr=False)
@@ -182,33 +256,44 @@ class Identification:
 
     @property
     def dc_gain(self) -> float:
-        return self.plant.dc_gain
+        return self.parameters["dc_gain"]
+
+    @property
+    def delay_estimated(self) -> bool:
+        """Whether the data tell a delay from zero (else ``L`` is exactly 0)."""
+        return self.parameters["L"] > 0.0
 
     @property
     def lags(self) -> dict[str, float]:
-        g = self.plant
-        if self.structure == "overdamped":
-            root = math.sqrt(max(g.zeta * g.zeta - 1.0, 0.0))
-            return {"T1": g.T * (g.zeta + root), "T2": g.T / (g.zeta + root)}
-        return {"omega": g.omega, "zeta": g.zeta}
+        if self.structure == "underdamped":
+            return {"omega": 1.0 / self.parameters["T"], "zeta": self.parameters["zeta"]}
+        return {k: v for k, v in self.parameters.items() if k.startswith("tau")}
 
     def to_dict(self) -> dict[str, Any]:
         g = self.plant
         return {
             "plant": {"K": g.K, "L": g.L, "T": g.T, "zeta": g.zeta},
-            "dc_gain": g.dc_gain,
+            "dc_gain": self.dc_gain,
             "structure": self.structure,
+            "parameters": dict(self.parameters),
             "lags": self.lags,
             "stderr": dict(self.stderr),
             "ci95": {k: list(v) for k, v in self.ci95.items()},
+            "interval": "log",
+            "covariance": self.covariance,
+            "criterion": "BIC",
+            "candidates": self.candidates,
             "fit": dict(self.fit),
             "n": self.n,
             "offsets": dict(self.offsets),
+            "sample_interval": self.sample_interval,
             "warnings": list(self.warnings),
         }
 
 
-def _check_data(t: ArrayLike, u: ArrayLike, y: ArrayLike) -> tuple[np.ndarray, ...]:
+def _check_data(
+    t: ArrayLike, u: ArrayLike, y: ArrayLike, initial_input: float | None
+) -> tuple[np.ndarray, ...]:
     arrays = []
     for name, v in (("t", t), ("u", u), ("y", y)):
         try:
@@ -229,35 +314,50 @@ def _check_data(t: ArrayLike, u: ArrayLike, y: ArrayLike) -> tuple[np.ndarray, .
     back = np.flatnonzero(np.diff(ta) <= 0)
     if back.size:
         raise DataError("t", f"time must increase, row {int(back[0]) + 2} does not")
-    if np.all(ua == ua[0]):
+    if initial_input is not None and not math.isfinite(initial_input):
+        raise OptionError("initial_input", f"must be a finite number, got {initial_input!r}")
+    if np.all(ua == ua[0]) and (initial_input is None or initial_input == ua[0]):
+        if initial_input is None:
+            raise StepNotLogged(float(ua[0]))
         raise DataError("u", "the input is constant; a model needs an input change")
     return ta, ua, ya
 
 
 def _projected(
-    structure: str, t: np.ndarray, u: np.ndarray, y: np.ndarray, theta: np.ndarray
+    structure: str,
+    delayed: bool,
+    t: np.ndarray,
+    u: np.ndarray,
+    u0: float,
+    y: np.ndarray,
+    theta: np.ndarray,
 ) -> tuple[np.ndarray, float, float]:
     """Residuals with the gain and the offset solved linearly: ``(residual, Kdc, y0)``."""
-    L, a, b = (float(v) for v in theta)
-    tau, delta = _events(t, u, L)
-    r = _unit_response(t, tau, delta, _poles(structure, a, b))
+    L = float(theta[0]) if delayed else 0.0
+    shape = theta[1:] if delayed else theta
+    tau, delta = _events(t, u, L, u0)
+    r = _unit_response(t, tau, delta, _shape_poles(structure, shape))
     A = np.column_stack([np.ones_like(r), r])
     (y0, kdc), *_ = np.linalg.lstsq(A, y, rcond=None)
     return y - (y0 + kdc * r), float(kdc), float(y0)
 
 
-def _three_point_start(t: np.ndarray, u: np.ndarray, y: np.ndarray) -> dict[str, np.ndarray]:
-    """Starting values for one input step: the 20/50/80 % times of the smoothed response,
-    matched to the model family's normalised step response (``{}`` when it does not apply)."""
-    k = np.flatnonzero(np.diff(u))
+def _three_point_start(
+    t: np.ndarray, u: np.ndarray, u0: float, y: np.ndarray
+) -> dict[str, np.ndarray]:
+    """Starting values ``(L, shape...)`` for one input step: the 20/50/80 % times of the
+    smoothed response, matched to the model family's normalised step response (``{}`` when it
+    does not apply)."""
+    k = np.flatnonzero(np.diff(u, prepend=u0))
     if k.size != 1:
         return {}
-    t0 = t[k[0] + 1]
+    t0 = t[k[0]]
     after = t >= t0
     tail = max(3, int(0.1 * after.sum()))
     width = max(1, int(0.01 * after.sum()))
     ys = np.convolve(y, np.ones(width) / width, mode="same")  # light smoothing
-    y_start, y_end = float(np.mean(y[~after][-tail:])), float(np.mean(ys[after][-tail:]))
+    y_start = float(np.mean(y[~after][-tail:])) if (~after).any() else float(y[0])
+    y_end = float(np.mean(ys[after][-tail:]))
     if not math.isfinite(y_start) or y_end == y_start:
         return {}
     r = (ys[after] - y_start) / (y_end - y_start)
@@ -284,33 +384,45 @@ def _three_point_start(t: np.ndarray, u: np.ndarray, y: np.ndarray) -> dict[str,
     _, zeta, T = best
     a20 = float(x[np.argmax(step_response(SOPTD(1.0, 0.0, 1.0, zeta), x) >= 0.2)])
     L = max(0.0, t20 - T * a20)
-    out = {"underdamped": np.array([L, T, min(zeta, 0.95)])}
     root = math.sqrt(max(zeta * zeta - 1.0, 0.0))
-    out["overdamped"] = np.array([L, T * (zeta + root), T / (zeta + root)])
-    return out
+    # one lag: 20 % and 80 % of 1 - e^{-x} lie 1.386 time constants apart
+    tau = (t80 - t20) / math.log(4.0)
+    return {
+        "underdamped": np.array([L, T, min(zeta, 0.95)]),
+        "overdamped": np.array([L, T * (zeta + root), T / (zeta + root)]),
+        "foptd": np.array([max(0.0, t20 - tau * math.log(1.25)), tau]),
+    }
 
 
 def _coarse_start(
-    structure: str, t: np.ndarray, u: np.ndarray, y: np.ndarray, bounds: tuple[Any, Any]
+    structure: str,
+    delayed: bool,
+    t: np.ndarray,
+    u: np.ndarray,
+    u0: float,
+    y: np.ndarray,
+    bounds: tuple[np.ndarray, np.ndarray],
 ) -> np.ndarray:
     """The best point of a coarse grid over the delay and the time constants."""
     idx = np.unique(np.linspace(0, t.size - 1, min(t.size, _COARSE_POINTS)).astype(int))
-    first_change = t[np.flatnonzero(np.diff(u))[0] + 1]
+    first_change = t[np.flatnonzero(np.diff(u, prepend=u0))[0]]
     span = t[-1] - first_change
     dt = float(np.median(np.diff(t)))
-    delays = np.linspace(0.0, 0.5 * span, 9)
+    delays = np.linspace(0.0, 0.5 * span, 9) if delayed else np.zeros(1)
     scales = np.geomspace(max(dt, span / 2000.0), span / 2.0, 9)
-    shapes = (1.0, 0.5, 0.2, 0.05) if structure == "overdamped" else (0.3, 0.6, 0.9)
-    best = (math.inf, np.array([0.0, scales[0], shapes[0]]))
+    shapes = {"foptd": (1.0,), "overdamped": (1.0, 0.5, 0.2, 0.05), "underdamped": (0.3, 0.6, 0.9)}
+    best = (math.inf, bounds[0])
     ts, ys = t[idx], y[idx]
     for L in delays:
         for T in scales:
-            for shape in shapes:
-                theta = np.array([L, T, T * shape if structure == "overdamped" else shape])
+            for shape in shapes[structure]:
+                tail = {"foptd": [T], "overdamped": [T, T * shape], "underdamped": [T, shape]}
+                theta = np.array(([L] if delayed else []) + tail[structure])
                 theta = np.clip(theta, bounds[0], bounds[1])
                 # events from every sample (the input between the chosen ones matters too)
-                tau, delta = _events(t, u, float(theta[0]))
-                r = _unit_response(ts, tau, delta, _poles(structure, theta[1], theta[2]))
+                tau, delta = _events(t, u, float(theta[0]) if delayed else 0.0, u0)
+                shp = theta[1:] if delayed else theta
+                r = _unit_response(ts, tau, delta, _shape_poles(structure, shp))
                 A = np.column_stack([np.ones_like(r), r])
                 coef, *_ = np.linalg.lstsq(A, ys, rcond=None)
                 sse = float(np.sum((ys - A @ coef) ** 2))
@@ -319,30 +431,43 @@ def _coarse_start(
     return best[1]
 
 
-def _full_model(t: np.ndarray, u: np.ndarray, phi: np.ndarray) -> np.ndarray:
-    K, L, T, zeta, y0 = (float(v) for v in phi)
-    tau, delta = _events(t, u, L)
-    return y0 + K * T * T * _unit_response(t, tau, delta, _poles("underdamped", T, zeta))
+def _model(structure: str, t: np.ndarray, u: np.ndarray, u0: float, phi: np.ndarray) -> np.ndarray:
+    """The model's output for ``phi = (dc_gain, L, shape..., y0)``."""
+    kdc, L, y0 = float(phi[0]), float(phi[1]), float(phi[-1])
+    tau, delta = _events(t, u, L, u0)
+    return y0 + kdc * _unit_response(t, tau, delta, _shape_poles(structure, phi[2:-1]))
 
 
-def _covariance(t: np.ndarray, u: np.ndarray, y: np.ndarray, phi: np.ndarray) -> np.ndarray:
-    """``s^2 (J'J)^-1`` with ``J`` the central-difference Jacobian in ``(K, L, T, zeta, y0)``."""
+def _covariance(
+    structure: str,
+    delayed: bool,
+    t: np.ndarray,
+    u: np.ndarray,
+    u0: float,
+    y: np.ndarray,
+    phi: np.ndarray,
+) -> np.ndarray:
+    """``s^2 (J'J)^-1`` with ``J`` the central-difference Jacobian in ``phi = (dc_gain, L,
+    shape..., y0)``; without a delay the row and column of ``L`` are zero (``L`` is fixed)."""
     n, p = y.size, phi.size
-    J = np.empty((n, p))
-    scale = np.abs(phi) + np.array([0.0, float(t[-1] - t[0]) * 1e-3, 0.0, 0.0, 0.0])
-    for i in range(p):
+    free = [i for i in range(p) if delayed or i != 1]
+    J = np.zeros((n, p))
+    scale = np.abs(phi) + np.array([0.0, float(t[-1] - t[0]) * 1e-3] + [0.0] * (p - 2))
+    for i in free:
         h = 1e-6 * max(scale[i], 1e-8)
         lo, hi = phi.copy(), phi.copy()
         lo[i] -= h
         hi[i] += h
         if i == 1 and lo[i] < 0:  # the delay cannot go negative: one-sided
             lo[i] = phi[i]
-            J[:, i] = (_full_model(t, u, hi) - _full_model(t, u, lo)) / h
+            J[:, i] = (_model(structure, t, u, u0, hi) - _model(structure, t, u, u0, lo)) / h
             continue
-        J[:, i] = (_full_model(t, u, hi) - _full_model(t, u, lo)) / (2.0 * h)
-    residual = y - _full_model(t, u, phi)
-    s2 = float(residual @ residual) / max(n - p, 1)
-    cov: np.ndarray = s2 * np.linalg.pinv(J.T @ J)
+        J[:, i] = (_model(structure, t, u, u0, hi) - _model(structure, t, u, u0, lo)) / (2.0 * h)
+    residual = y - _model(structure, t, u, u0, phi)
+    s2 = float(residual @ residual) / max(n - len(free), 1)
+    cov = np.zeros((p, p))
+    sub = np.ix_(free, free)
+    cov[sub] = s2 * np.linalg.pinv(J[:, free].T @ J[:, free])
     return cov
 
 
@@ -352,23 +477,29 @@ def identify(
     y: ArrayLike,
     *,
     structure: str = "auto",
+    initial_input: float | None = None,
 ) -> Identification:
-    """Fit an SOPTD model (true delay) to logged input/output data.
+    """Fit a model with its true delay to logged input/output data (docs/method.md §16).
 
     Parameters
     ----------
     t, u, y : array_like
         Sample times (strictly increasing, any spacing), input and output samples. The input
         is taken as held between samples; the record starts at a steady state.
-    structure : {"auto", "overdamped", "underdamped"}
-        Fit two real lags, an underdamped pair, or both and keep the better (default).
+    structure : {"auto", "foptd", "overdamped", "underdamped"}
+        One lag, two real lags, an underdamped pair, each with a delay or without; ``auto``
+        (default) fits all and keeps the one of least BIC.
+    initial_input : float, optional
+        The input before the record, when the record starts after the input changed (a step
+        that was not logged): the change to ``u[0]`` is taken at ``t[0]``, the output at rest
+        at its first value until then.
 
     Returns
     -------
     Identification
-        The plant (``K, L, T, zeta``), standard errors and 95 % intervals, fit quality
-        (``nrmse`` = 100 ||y - fit|| / ||y - mean(y)||, ``r2``, ``residual_std``), offsets and
-        warnings.
+        The model as read (``dc_gain``, ``L``, lags) with standard errors, 95 % intervals and
+        the covariance, the SOPTD plant, every candidate's fit, the fit quality (``nrmse`` =
+        100 ||y - fit|| / ||y - mean(y)||, ``r2``, ``residual_std``), offsets and warnings.
 
     Examples
     --------
@@ -376,77 +507,108 @@ def identify(
     >>> t = np.arange(0.0, 40.0, 0.05)
     >>> u = np.where(t >= 2.0, 1.0, 0.0)
     >>> res = identify(t, u, simulate(g, t, u, y0=5.0))
-    >>> round(res.plant.dc_gain, 4), round(res.plant.L, 4), res.structure
+    >>> round(res.dc_gain, 4), round(res.parameters["L"], 4), res.structure
     (2.0, 0.5, 'overdamped')
     """
     if structure not in STRUCTURES:
         raise OptionError("structure", f"must be one of {', '.join(STRUCTURES)}; got {structure!r}")
-    ta, ua, ya = _check_data(t, u, y)
+    ta, ua, ya = _check_data(t, u, y, initial_input)
+    u0 = float(ua[0] if initial_input is None else initial_input)
     try:
         with np.errstate(all="ignore"):
-            return _identify(ta, ua, ya, structure)
+            return _identify(ta, ua, u0, ya, structure)
     except (np.linalg.LinAlgError, OverflowError, ZeroDivisionError) as exc:
         raise ValueError(f"the data cannot be fitted ({type(exc).__name__}: {exc})") from None
 
 
-def _identify(ta: np.ndarray, ua: np.ndarray, ya: np.ndarray, structure: str) -> Identification:
-    first_change = float(ta[np.flatnonzero(np.diff(ua))[0] + 1])
+def _fit(
+    structure: str,
+    delayed: bool,
+    t: np.ndarray,
+    u: np.ndarray,
+    u0: float,
+    y: np.ndarray,
+    bounds: tuple[np.ndarray, np.ndarray],
+    start: np.ndarray | None,
+) -> _Candidate:
+    x0s = [_coarse_start(structure, delayed, t, u, u0, y, bounds)]
+    if start is not None:
+        x0s.append(np.clip(start if delayed else start[1:], bounds[0], bounds[1]))
+    best: _Candidate | None = None
+    for x0 in x0s:
+        sol = least_squares(
+            lambda th: _projected(structure, delayed, t, u, u0, y, th)[0],
+            x0,
+            bounds=bounds,
+            x_scale="jac",
+            xtol=1e-12,
+            ftol=1e-12,
+            gtol=1e-12,
+            max_nfev=400,
+        )
+        residual, kdc, y0 = _projected(structure, delayed, t, u, u0, y, sol.x)
+        sse = float(residual @ residual)
+        if best is None or sse < best.sse:
+            best = _Candidate(structure, delayed, sol.x, sse, kdc, y0, int(y.size))
+    assert best is not None
+    return best
+
+
+def _identify(
+    ta: np.ndarray, ua: np.ndarray, u0: float, ya: np.ndarray, structure: str
+) -> Identification:
+    changes = np.flatnonzero(np.diff(ua, prepend=u0))
+    first_change = float(ta[changes[0]])
     span = float(ta[-1] - first_change)
     if span <= 0:
         raise DataError("u", "the input changes only at the last sample")
     dt_min = float(np.min(np.diff(ta)))
     lo_T, hi_T = dt_min / 20.0, 20.0 * (ta[-1] - ta[0])
     L_max = 0.9 * span
-    bounds = {
-        "overdamped": (np.array([0.0, lo_T, lo_T]), np.array([L_max, hi_T, hi_T])),
-        "underdamped": (np.array([0.0, lo_T, 0.05]), np.array([L_max, hi_T, 0.999])),
+    shape_bounds = {
+        "foptd": ([lo_T], [hi_T]),
+        "overdamped": ([lo_T, lo_T], [hi_T, hi_T]),
+        "underdamped": ([lo_T, 0.05], [hi_T, 0.999]),
     }
-    starts = _three_point_start(ta, ua, ya)
-    candidates = ("overdamped", "underdamped") if structure == "auto" else (structure,)
+    starts = _three_point_start(ta, ua, u0, ya)
+    structures = tuple(SHAPES) if structure == "auto" else (structure,)
     fits = []
-    for s in candidates:
-        x0s = [_coarse_start(s, ta, ua, ya, bounds[s])]
-        if s in starts:
-            x0s.append(np.clip(starts[s], bounds[s][0], bounds[s][1]))
-        for x0 in x0s:
-            sol = least_squares(
-                lambda th, s=s: _projected(s, ta, ua, ya, th)[0],
-                x0,
-                bounds=bounds[s],
-                x_scale="jac",
-                xtol=1e-12,
-                ftol=1e-12,
-                gtol=1e-12,
-                max_nfev=400,
+    for s in structures:
+        lo, hi = shape_bounds[s]
+        for delayed in (True, False):
+            bounds = (
+                np.array(([0.0] if delayed else []) + lo),
+                np.array(([L_max] if delayed else []) + hi),
             )
-            fits.append((float(sol.cost), s, sol.x))
-    _, chosen, theta = min(fits, key=lambda f: f[0])
-    residual, kdc, y0 = _projected(chosen, ta, ua, ya, theta)
-    L, a, b = (float(v) for v in theta)
-    if not all(math.isfinite(v) for v in (L, a, b, kdc, y0)) or kdc == 0:
+            fits.append(_fit(s, delayed, ta, ua, u0, ya, bounds, starts.get(s)))
+    chosen = min(fits, key=lambda c: c.bic)
+    if chosen.delayed and chosen.L <= 1e-9 * span:  # at the bound: the same as no delay
+        chosen = next(c for c in fits if c.structure == chosen.structure and not c.delayed)
+    params = chosen.parameters()
+    if not all(math.isfinite(v) for v in params.values()) or params["dc_gain"] == 0:
         raise ValueError("the data cannot be fitted: no finite model with a non-zero gain")
-    if chosen == "overdamped":
-        plant = SOPTD.from_lags(kdc, max(a, b), min(a, b), L)
-    else:
-        plant = SOPTD(kdc / (a * a), L, a, b)
-    phi = np.array([plant.K, plant.L, plant.T, plant.zeta, y0])
-    cov = _covariance(ta, ua, ya, phi)
-    se = np.sqrt(np.clip(np.diag(cov), 0.0, None))
-    n, p = ya.size, 5
+    names = ["dc_gain", "L", *SHAPES[chosen.structure]]
+    phi = np.array([params[k] for k in names] + [chosen.y0])
+    cov = _covariance(chosen.structure, chosen.delayed, ta, ua, u0, ya, phi)
+    n, p = ya.size, chosen.k
     from scipy.stats import t as student
 
     q = float(student.ppf(0.975, max(n - p, 1)))
-    stderr = {name: float(se[i]) for i, name in enumerate(PARAMETERS)}
-    grad = np.array([plant.T**2, 0.0, 2.0 * plant.K * plant.T, 0.0, 0.0])  # d(K T^2)
-    stderr["dc_gain"] = float(math.sqrt(max(grad @ cov @ grad, 0.0)))
-    values = {"K": plant.K, "L": plant.L, "T": plant.T, "zeta": plant.zeta}
-    values["dc_gain"] = plant.dc_gain
-    ci95 = {}
-    for name, v in values.items():
-        lo, hi = v - q * stderr[name], v + q * stderr[name]
-        if name in ("L", "T", "zeta"):
-            lo = max(lo, 0.0)
-        ci95[name] = (lo, hi)
+    se = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    stderr: dict[str, float | None] = {k: float(se[i]) for i, k in enumerate(names)}
+    ci95: dict[str, tuple[float | None, float | None]] = {}
+    for i, k in enumerate(names):
+        ci95[k] = _log_interval(params[k], float(se[i]), q)
+    if not chosen.delayed:
+        stderr["L"] = None
+        delayed_twin = next(c for c in fits if c.structure == chosen.structure and c.delayed)
+        ci95["L"] = (0.0, _upper_delay(delayed_twin, ta, ua, u0, ya, q))
+    free = [i for i, k in enumerate(names) if chosen.delayed or k != "L"]
+    covariance = {
+        "parameters": [names[i] for i in free],
+        "matrix": cov[np.ix_(free, free)].tolist(),
+    }
+    residual = ya - _model(chosen.structure, ta, ua, u0, phi)
     sse = float(residual @ residual)
     sst = float(np.sum((ya - ya.mean()) ** 2))
     fit = {
@@ -454,101 +616,166 @@ def _identify(ta: np.ndarray, ua: np.ndarray, ya: np.ndarray, structure: str) ->
         "r2": 1.0 - sse / sst if sst > 0 else 1.0,
         "residual_std": math.sqrt(sse / max(n - p, 1)),
     }
-    warnings = _warnings(plant, chosen, ta, ua, stderr, values, fit, L_max)
-    fitted = ya - residual
+    plant = _plant_of(chosen.structure, params)
+    interval = float(np.median(np.diff(ta)))
+    warnings = _warnings(chosen, params, ta, ua, u0, stderr, cov, names, fit, L_max, interval)
+    candidates = [
+        {
+            "structure": c.structure,
+            "delay": "estimated" if c.delayed else "zero",
+            "bic": c.bic,
+            "nrmse": 100.0 * math.sqrt(c.sse / sst) if sst > 0 else 0.0,
+            "parameters": c.parameters(),
+            "chosen": c is chosen,
+        }
+        for c in sorted(fits, key=lambda c: c.bic)
+    ]
     return Identification(
         plant=plant,
-        structure=chosen,
+        structure=chosen.structure,
+        parameters=params,
         stderr=stderr,
         ci95=ci95,
+        covariance=covariance,
+        candidates=candidates,
         fit=fit,
         n=int(n),
-        offsets={"u0": float(ua[0]), "y0": y0},
+        offsets={"u0": u0, "y0": chosen.y0},
+        sample_interval=interval,
         warnings=warnings,
-        fitted=fitted,
+        fitted=ya - residual,
         t=ta,
         u=ua,
         y=ya,
     )
 
 
+def _log_interval(value: float, se: float, q: float) -> tuple[float | None, float | None]:
+    """The 95 % interval of a quantity of one sign, symmetric in its logarithm (delta
+    method: the standard error of ``log|x|`` is ``se / |x|``), so it never changes sign."""
+    if value == 0.0 or not math.isfinite(se):
+        return (None, None)
+    exponent = q * se / abs(value)
+    if exponent > 700.0:  # no bound the data set: (0, inf) on the quantity's side
+        return (0.0, None) if value > 0 else (None, 0.0)
+    spread = math.exp(exponent)
+    lo, hi = value / spread, value * spread
+    return (min(lo, hi), max(lo, hi))
+
+
+def _upper_delay(
+    twin: _Candidate, t: np.ndarray, u: np.ndarray, u0: float, y: np.ndarray, q: float
+) -> float | None:
+    """The largest delay the data allow when they cannot tell it from zero: the delayed fit's
+    estimate plus ``q`` of its standard errors."""
+    names = ["dc_gain", "L", *SHAPES[twin.structure]]
+    params = twin.parameters()
+    phi = np.array([params[k] for k in names] + [twin.y0])
+    cov = _covariance(twin.structure, True, t, u, u0, y, phi)
+    se = math.sqrt(max(float(cov[1, 1]), 0.0))
+    upper = twin.L + q * se
+    return upper if math.isfinite(upper) else None
+
+
+def _plant_of(structure: str, params: dict[str, float]) -> SOPTD:
+    kdc, L = params["dc_gain"], params["L"]
+    if structure == "underdamped":
+        T = params["T"]
+        return SOPTD(kdc / (T * T), L, T, params["zeta"])
+    tau1 = params["tau1"]
+    tau2 = params.get("tau2", FOPTD_SECOND_LAG * tau1)
+    return SOPTD.from_lags(kdc, tau1, tau2, L)
+
+
 def _warnings(
-    plant: SOPTD,
-    structure: str,
+    chosen: _Candidate,
+    params: dict[str, float],
     t: np.ndarray,
     u: np.ndarray,
-    stderr: dict[str, float],
-    values: dict[str, float],
+    u0: float,
+    stderr: dict[str, float | None],
+    cov: np.ndarray,
+    names: list[str],
     fit: dict[str, float],
     L_max: float,
+    interval: float,
 ) -> list[str]:
     out = []
-    changes = t[np.flatnonzero(np.diff(u)) + 1]
+    changes = t[np.flatnonzero(np.diff(u, prepend=u0))]
     span = t[-1] - t[0]
     if changes[0] - t[0] > 0.9 * span:
         out.append("input not exciting: its only changes come in the last 10 % of the record")
-    if structure == "overdamped":
-        root = math.sqrt(max(plant.zeta**2 - 1.0, 0.0))
-        slowest = plant.T * (plant.zeta + root)
+    if chosen.structure == "underdamped":
+        slowest = params["T"] / params["zeta"]  # the envelope's time constant
     else:
-        slowest = plant.T / plant.zeta  # the envelope's time constant
-    if t[-1] - changes[-1] < plant.L + 4.0 * slowest:
+        slowest = params["tau1"]
+    L = params["L"]
+    if t[-1] - changes[-1] < L + 4.0 * slowest:
         out.append(
             "response not settled: the record ends less than L + 4 time constants "
-            f"({plant.L + 4.0 * slowest:.4g}) after the last input change"
+            f"({L + 4.0 * slowest:.4g}) after the last input change"
         )
-    if plant.L <= 1e-9 * span:
-        out.append("delay at its bound: L = 0 (the data show no dead time)")
-    elif plant.L >= 0.999 * L_max:
+    if not chosen.delayed:
+        out.append(
+            "no delay: the data cannot tell the dead time from 0 (the model without one has "
+            f"the lower BIC), so L = 0; designs take L = half the sample interval "
+            f"({interval / 2:.4g}) unless a minimum delay is given"
+        )
+    elif L >= 0.999 * L_max:
         out.append("delay at its bound: L is as long as the record allows")
-    for name in PARAMETERS:
-        v = abs(values[name])
-        if v > 0 and stderr[name] / v > POORLY_DETERMINED:
+    for name in names:
+        se, v = stderr.get(name), abs(params[name])
+        if se is not None and v > 0 and se / v > POORLY_DETERMINED:
             out.append(
-                f"{name} poorly determined: standard error {stderr[name]:.3g} is "
-                f"{100 * stderr[name] / v:.0f} % of its value"
+                f"{name} poorly determined: standard error {se:.3g} against a value of {v:.4g}"
             )
+    # parameters that trade off: the data tell a combination, not each
+    free = [i for i, k in enumerate(names) if chosen.delayed or k != "L"]
+    sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    for a_i, a in enumerate(free):
+        for b in free[a_i + 1 :]:
+            if sd[a] > 0 and sd[b] > 0:
+                r = float(cov[a, b] / (sd[a] * sd[b]))
+                if abs(r) > TRADE_OFF:
+                    out.append(
+                        f"{names[a]} and {names[b]} trade off (correlation {r:+.3f}): the data "
+                        "determine a combination of the two better than either"
+                    )
     if fit["nrmse"] > POOR_FIT:
         out.append(f"fit poor: NRMSE {fit['nrmse']:.1f} % (above {POOR_FIT:.0f} %)")
     return out
 
 
+class StepNotLogged(DataError):
+    """The input is constant over the record: the change was not logged (``value`` is the
+    input's value from the first row on)."""
+
+    def __init__(self, value: float) -> None:
+        super().__init__(
+            "u",
+            f"the input is {value:.6g} from the first row on: the change was not logged; give "
+            "the input before the record (initial_input), the output is taken at rest at its "
+            "first value",
+        )
+        self.value = value
+
+
 def parse_csv(
     text: str, *, time: str = "t", input: str = "u", output: str = "y"
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(t, u, y)`` from CSV text with a header row; the column names are the logger's
-    (``time=..., input=..., output=...``). Errors name the column and the row."""
-    import csv
-    import io
+    """``(t, u, y)`` of a log's text (:func:`pidpole_core.plants.logs.parse_log`, which also
+    says the input before the record and the sample interval)."""
+    from .logs import parse_log
 
-    rows = list(csv.reader(io.StringIO(text)))
-    rows = [r for r in rows if any(cell.strip() for cell in r)]
-    if not rows:
-        raise ValueError("the CSV is empty")
-    header = [h.strip() for h in rows[0]]
-    out = []
-    for name in (time, input, output):
-        if name not in header:
-            listed = ", ".join(h if len(h) <= 40 else h[:37] + "..." for h in header[:20])
-            more = ", ..." if len(header) > 20 else ""
-            raise ValueError(f"no column {short(name)}; the header has {listed}{more}")
-        j = header.index(name)
-        values = []
-        for i, row in enumerate(rows[1:], start=2):
-            try:
-                values.append(float(row[j]))
-            except (IndexError, ValueError):
-                cell = row[j] if j < len(row) else ""
-                raise ValueError(
-                    f"column {short(name)}, row {i}: {short(cell)} is not a number"
-                ) from None
-        out.append(np.array(values))
-    return out[0], out[1], out[2]
+    log = parse_log(text, time=time, input=input, output=output)
+    return log.t, log.u, log.y
 
 
 def read_csv(
     path: str, *, time: str = "t", input: str = "u", output: str = "y"
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(t, u, y)`` from a CSV file with a header row (see :func:`parse_csv`)."""
-    with open(path, encoding="utf-8-sig") as fh:
-        return parse_csv(fh.read(), time=time, input=input, output=output)
+    """``(t, u, y)`` of a log file (:func:`pidpole_core.plants.logs.read_log`)."""
+    from .logs import read_log
+
+    log = read_log(path, time=time, input=input, output=output)
+    return log.t, log.u, log.y

@@ -31,10 +31,14 @@ def test_identify_json_text_plot_and_the_model_in_design(tmp_path):
     assert out.returncode == 0, out.stderr
     doc = json.loads(out.stdout)
     assert set(doc) == {
-        "plant", "dc_gain", "structure", "lags", "stderr", "ci95", "fit", "n", "offsets",
-        "warnings",
+        "plant", "dc_gain", "structure", "parameters", "lags", "stderr", "ci95", "interval",
+        "covariance", "criterion", "candidates", "fit", "n", "offsets", "sample_interval",
+        "warnings", "log",
     }  # fmt: skip
-    assert set(doc["plant"]) == set(doc["stderr"]) - {"dc_gain"} == {"K", "L", "T", "zeta"}
+    assert set(doc["plant"]) == {"K", "L", "T", "zeta"}
+    assert set(doc["parameters"]) == set(doc["stderr"]) == {"dc_gain", "L", "T", "zeta"}
+    assert doc["log"]["columns"] == {"time": "time_s", "input": "CV", "output": "PV"}
+    assert doc["sample_interval"] == pytest.approx(0.1)
     assert doc["n"] == 600 and doc["structure"] == "underdamped"
     lo, hi = doc["ci95"]["L"]
     assert lo <= plant.L <= hi and abs(doc["dc_gain"] - plant.dc_gain) < 0.01
@@ -66,10 +70,21 @@ def test_reduce_by_the_half_rule():
 @pytest.mark.parametrize(
     "content, args, fragment",
     [
-        ("t,u,y\n0,0,0\n1,x,0\n", [], "column 'u', row 3"),
-        ("t,u,y\n" + "".join(f"{k},1,0\n" for k in range(20)), [], "u: the input is constant"),
-        ("t,u,y\n" + "".join(f"{k % 5},{k % 2},0\n" for k in range(20)), [], "time must increase"),
-        ("a,b,c\n1,2,3\n", [], "no column 't'"),
+        ("t,u,y\n0,0,0\n1,x,0\n", [], "--input u, line 3: 'x' is not a finite number"),
+        (
+            "t,u,y\n" + "".join(f"{k},1,0\n" for k in range(20)),
+            [],
+            "--input u: the input is 1 from the first row on: the change was not logged; give "
+            "the input before the record with --initial-input U",
+        ),
+        (
+            "t,u,y\n" + "".join(f"{k % 5},{k % 2},0\n" for k in range(20)),
+            [],
+            "--time t, line 7: time goes back (0 s after 4 s",
+        ),
+        ("a,b,c\n1,2,3\n", [], "--time 't' is not a column; the header has 'a', 'b', 'c'"),
+        ("1;2;3\n4;5;6\n", ["--time", "4"], "--time 4 is not a column: the log has columns 1 to 3"),
+        ("0 1 2\n1 1 2\n", ["--time", "Time"], "--time 'Time' names no column: the log has no"),
         ("t,u,y\n0,0,0\n1,1,0\n", [], "at least 10 samples"),
         ("t,u,y\n0,0,0\n", ["--plot", "x.gif"], "--plot"),
     ],
