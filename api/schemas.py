@@ -151,7 +151,12 @@ class IdentifyIn(StrictModel):
     t: list[float] = Field(description="sample times, strictly increasing")
     u: list[float] = Field(description="input samples (held between samples)")
     y: list[float] = Field(description="output samples")
-    structure: Literal["auto", "overdamped", "underdamped"] = "auto"
+    structure: Literal["auto", "foptd", "overdamped", "underdamped"] = Field(
+        "auto", description="one lag, two real lags, an underdamped pair, or the least BIC"
+    )
+    initial_input: float | None = Field(
+        None, description="the input before the record, when its change was not logged"
+    )
 
 
 class IdentificationOut(BaseModel):
@@ -159,15 +164,21 @@ class IdentificationOut(BaseModel):
 
     model_config = ConfigDict(extra="allow")
 
-    plant: dict[str, float]
+    plant: dict[str, float] = Field(description="the SOPTD model a design takes: K, L, T, zeta")
     dc_gain: float
     structure: str
+    parameters: dict[str, float] = Field(
+        description="the model as read: dc_gain, L and the lags tau1, tau2 (T, zeta)"
+    )
     lags: dict[str, float]
     stderr: dict[str, float | None] = Field(description="standard errors (null: undetermined)")
-    ci95: dict[str, list[float | None]] = Field(description="95 % intervals")
+    ci95: dict[str, list[float | None]] = Field(description="95 % intervals (log-symmetric)")
+    covariance: dict[str, Any] = Field(description="{parameters: [...], matrix: [[...]]}")
+    candidates: list[dict[str, Any]] = Field(description="every structure fitted, with its BIC")
     fit: dict[str, float | None]
     n: int
     offsets: dict[str, float]
+    sample_interval: float = Field(description="median spacing of the samples, seconds")
     warnings: list[str]
 
 

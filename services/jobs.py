@@ -9,6 +9,7 @@ from __future__ import annotations
 from sqlalchemy import update
 from sqlalchemy.orm import Session
 
+from pidpole_core.exceptions import OptionError
 from pidpole_core.tuning.pipeline import DesignConfig, design_config
 from pidpole_core.tuning.sampling import BLOCK_SIZE, DesignSpace, n_blocks
 
@@ -24,6 +25,8 @@ def build_config(job_in: JobIn) -> DesignConfig:
     field)."""
     try:
         plant = job_in.plant.to_plant()
+    except OptionError as exc:
+        raise InvalidRequest(("body", "plant", exc.option), str(exc)) from None
     except ValueError as exc:
         raise InvalidRequest(("body", "plant"), str(exc)) from None
     try:
@@ -47,12 +50,13 @@ def shard_plan(samples: int, shard_samples: int) -> list[tuple[int, int]]:
 def create_job(session: Session, job_in: JobIn, owner: str | None, shard_samples: int) -> Job:
     """Insert a queued job and its shards (the caller commits, then dispatches)."""
     cfg = build_config(job_in)
+    notes = job_in.plant.with_notes()[1]  # what the delay floor changed: into the result
     plan = shard_plan(cfg.samples, shard_samples)
     job = Job(
         owner=owner,
         status="queued",
         request=job_in.model_dump(mode="json"),
-        config=cfg.to_record(),
+        config=cfg.to_record() | ({"notes": notes} if notes else {}),
         n_shards=len(plan),
         shards_done=0,
     )

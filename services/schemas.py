@@ -21,6 +21,7 @@ from pydantic import (
 from pidpole_core import SOPTD, test_bench
 from pidpole_core._text import short
 from pidpole_core.choices import DEFAULT_KP_FROM, POLE_TYPES
+from pidpole_core.plants.delay_floor import floor_delay
 from pidpole_core.tuning.matching import kp_expressions
 from pidpole_core.tuning.pipeline.config import METHOD_OPTIONS
 from pidpole_core.tuning.sampling import DesignSpace
@@ -51,10 +52,26 @@ class PlantIn(StrictModel):
         le=1e12,
         description="gain factor (G(0) = K T^2), non-zero; |K T^2| within [1e-9, 1e9]",
     )
-    L: float | None = Field(None, ge=1e-6, le=1e6, description="dead time, within [1e-6, 1e6]")
+    L: float | None = Field(
+        None,
+        ge=0,
+        le=1e6,
+        description="dead time, within [1e-6, 1e6]; 0 (an identified model without one) with "
+        "sample_interval or min_delay",
+    )
     T: float | None = Field(None, ge=1e-6, le=1e6, description="lag, within [1e-6, 1e6]")
     zeta: float | None = Field(
         None, ge=1e-3, le=1e3, description="open-loop damping, within [1e-3, 1e3]"
+    )
+    sample_interval: float | None = Field(
+        None,
+        ge=2e-6,
+        le=1e6,
+        description="the sample interval of the data the model was fitted to (identify's "
+        "document): a delay below half of it is designed for as half of it",
+    )
+    min_delay: float | None = Field(
+        None, ge=1e-6, le=1e6, description="design for at least this delay"
     )
 
     @field_validator("name")
@@ -85,15 +102,28 @@ class PlantIn(StrictModel):
         elif not 1e-9 <= abs(self.K or 0.0) * (self.T or 0.0) ** 2 <= 1e9:
             # beyond it the loop's coefficients leave the range the numerics are tested on
             raise ValueError("the steady-state gain |K T^2| must be within [1e-9, 1e9]")
+        elif (self.L or 0.0) < 1e-6 and self.sample_interval is None and self.min_delay is None:
+            raise ValueError(
+                "L must be >= 1e-6: dominant pole placement needs a dead time; for a model "
+                "without one give min_delay (or the data's sample_interval)"
+            )
         return self
 
     def to_plant(self) -> SOPTD:
+        """The plant a design takes (the delay floor applied; :meth:`with_notes` says how)."""
+        return self.with_notes()[0]
+
+    def with_notes(self) -> tuple[SOPTD, list[str]]:
+        """The plant a design takes and what the delay floor changed
+        (:func:`pidpole_core.plants.delay_floor.floor_delay`)."""
         if self.name is not None:
-            return _BENCH[self.name]
-        K, L, T, zeta = self.K, self.L, self.T, self.zeta
-        if K is None or L is None or T is None or zeta is None:  # _one_form rules this out
-            raise ValueError("a plant needs a name or all of K, L, T, zeta")
-        return SOPTD(K, L, T, zeta)
+            plant = _BENCH[self.name]
+        else:
+            K, L, T, zeta = self.K, self.L, self.T, self.zeta
+            if K is None or L is None or T is None or zeta is None:  # _one_form rules it out
+                raise ValueError("a plant needs a name or all of K, L, T, zeta")
+            plant = SOPTD(K, L, T, zeta)
+        return floor_delay(plant, self.sample_interval, self.min_delay)
 
 
 Range = Annotated[list[float], Field(min_length=2, max_length=2)]

@@ -204,6 +204,7 @@ def reduce_job(url: str, job_id: str, dispatch_summaries: Callable[[str, list[in
     with session_scope(url) as s:
         job = s.get(Job, job_id)
         assert job is not None and job.plan is not None
+        notes = list(job.config.get("notes", []))  # what the delay floor changed
         plan = ReductionPlan.from_dict(job.plan)
         shards = job_shards(s, job_id)
         stats = merge_shards(cfg, [shard_result(sh, cfg.samples, masks=False) for sh in shards])
@@ -225,7 +226,7 @@ def reduce_job(url: str, job_id: str, dispatch_summaries: Callable[[str, list[in
         return (utcnow() - started).total_seconds()
 
     result = finish_reduction(cfg, plan, stats, summaries, points_of, elapsed=elapsed)
-    doc = jsonable(result.to_dict())
+    doc = jsonable(result.to_dict() | ({"notes": notes} if notes else {}))
     try:
         with session_scope(url) as s:
             job = s.get(Job, job_id)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
 import pytest
 
@@ -58,3 +59,15 @@ def require(condition: bool, reason: str) -> None:
     if in_ci():
         pytest.fail(f"required in CI: {reason}")
     pytest.skip(reason)
+
+
+#: real logs that no one here wrote (``../shared/external/``, beside the repository), read
+#: as they are and never copied into the project
+EXTERNAL = Path(__file__).resolve().parents[2] / "shared" / "external"
+
+
+def external(name: str) -> Path:
+    """The path of one of the real logs; a missing one skips locally and fails in CI."""
+    path = EXTERNAL / name
+    require(path.is_file(), f"the real log {path} is not beside the repository")
+    return path

@@ -1,4 +1,4 @@
-"""/v1/identify: an SOPTD model from logged data (JSON or CSV), synchronously."""
+"""/v1/identify: a model from logged data (JSON, or a log as text/csv), synchronously."""
 
 from __future__ import annotations
 
@@ -11,7 +11,9 @@ from pydantic import ValidationError
 from starlette.concurrency import run_in_threadpool
 
 from pidpole_core.choices import STRUCTURES
-from pidpole_core.plants.identification import identify, parse_csv
+from pidpole_core.exceptions import DataError, OptionError
+from pidpole_core.plants.identification import identify
+from pidpole_core.plants.logs import parse_log
 from pidpole_core.serialize import jsonable
 
 from ..answers import invalid, unprocessable
@@ -20,7 +22,10 @@ from ..schemas import IdentificationOut, IdentifyIn
 
 router = APIRouter(prefix="/v1", tags=["identify"], responses=AUTH_RESPONSES | BUSY_RESPONSES)
 
-_CSV_SCHEMA = {"type": "string", "description": "CSV with a header row naming the columns"}
+_CSV_SCHEMA = {
+    "type": "string",
+    "description": "a log: a header row or none; ',' ';' tab or whitespace between cells",
+}
 
 
 @router.post(
@@ -45,26 +50,59 @@ async def identify_model(
     request: Request,
     settings: SettingsDep,
     _owner: OwnerDep,
-    time: Annotated[str, Query(description="CSV: the time column")] = "t",
+    time: Annotated[str, Query(description="CSV: the time column (name or 1-based number)")] = "t",
     input: Annotated[str, Query(description="CSV: the input column")] = "u",
     output: Annotated[str, Query(description="CSV: the output column")] = "y",
-    structure: Annotated[str, Query(description="CSV: auto, overdamped or underdamped")] = "auto",
+    structure: Annotated[
+        str, Query(description="CSV: auto, foptd, overdamped or underdamped")
+    ] = "auto",
+    delimiter: Annotated[
+        str | None, Query(description="CSV: ',', ';', 'tab' or 'whitespace' (detected)")
+    ] = None,
+    decimal: Annotated[str | None, Query(description="CSV: '.' or ',' (detected)")] = None,
+    time_unit: Annotated[
+        str, Query(description="CSV: s, ms, min or h, of a numeric time column")
+    ] = "s",
+    initial_input: Annotated[
+        float | None, Query(description="CSV: the input before the record (a step not logged)")
+    ] = None,
+    curves: Annotated[
+        bool, Query(description="add the data and the fitted output (at most 400 points)")
+    ] = False,
 ) -> dict[str, Any]:
-    """Fit K, L, T and zeta (true delay) to ``{"t", "u", "y"}`` as JSON, or to a ``text/csv``
-    body whose columns the query parameters name. Submit the plant to ``/v1/jobs`` next."""
+    """Fit a model with its true delay to ``{"t", "u", "y"}`` as JSON, or to a ``text/csv``
+    body (a log as loggers write it) whose columns the query parameters name. Submit the
+    document's ``plant``, with its ``sample_interval``, to ``/v1/jobs`` next."""
     raw = await request.body()
     kind = request.headers.get("content-type", "").split(";")[0].strip().lower()
     limit = settings.max_identify_rows
     if kind == "text/csv":
         text = raw.decode("utf-8-sig", errors="replace")
-        if text.count("\n") > limit + 1:
+        if len(text.splitlines()) > limit + 1:  # rows however the lines end
             raise HTTPException(status.HTTP_413_CONTENT_TOO_LARGE, f"at most {limit} rows")
         if structure not in STRUCTURES:
             raise unprocessable(("query", "structure"), f"choose one of {', '.join(STRUCTURES)}")
         try:
-            t, u, y = parse_csv(text, time=time, input=input, output=output)
+            log = parse_log(
+                text,
+                time=time,
+                input=input,
+                output=output,
+                delimiter=delimiter,
+                decimal=decimal,
+                time_unit=time_unit,
+            )
+        except OptionError as exc:
+            raise unprocessable(("query", exc.option), str(exc)) from None
+        except DataError as exc:
+            raise unprocessable(("query", exc.column), exc.problem) from None
         except ValueError as exc:
             raise unprocessable(("body",), str(exc)) from None
+        t, u, y = log.t, log.u, log.y
+        if initial_input is None:
+            initial_input = log.initial_input
+        where: tuple[str, ...] = ("query",)
+        fields = {"t": ("time",), "u": ("input",), "y": ("output",)}
     else:
         try:
             body = IdentifyIn.model_validate(json.loads(raw or b"null"))
@@ -78,11 +116,23 @@ async def identify_model(
             raise unprocessable(("body",), "the body is not valid JSON") from None
         if max(len(body.t), len(body.u), len(body.y)) > limit:
             raise HTTPException(status.HTTP_413_CONTENT_TOO_LARGE, f"at most {limit} rows")
-        structure = body.structure
+        structure, initial_input = body.structure, body.initial_input
         t, u, y = (np.asarray(v, dtype=float) for v in (body.t, body.u, body.y))
+        where, fields = ("body",), {}
     try:
-        result = await run_in_threadpool(identify, t, u, y, structure=structure)
+        result = await run_in_threadpool(
+            identify, t, u, y, structure=structure, initial_input=initial_input
+        )
     except ValueError as exc:
-        raise invalid(exc) from None
-    doc: dict[str, Any] = jsonable(result.to_dict())
-    return doc
+        raise invalid(exc, fields, where) from None
+    doc: dict[str, Any] = result.to_dict()
+    if curves:
+        pick = np.unique(np.linspace(0, result.t.size - 1, min(400, result.t.size)).astype(int))
+        doc["curves"] = {
+            "t": result.t[pick],
+            "u": result.u[pick],
+            "y": result.y[pick],
+            "fitted": result.fitted[pick],
+        }
+    out: dict[str, Any] = jsonable(doc)
+    return out

@@ -106,6 +106,10 @@ function plantOfForm() {
   if (p && ["K", "L", "T", "zeta"].every((k) => Number(values[k]) === p[k])) return { name };
   const plant = {};
   for (const [k, v] of Object.entries(values)) plant[k] = v === "" ? null : Number(v);
+  // the identified model, unchanged: its data's interval floors the delay
+  if (identified && ["K", "L", "T", "zeta"].every((k) => plant[k] === identified.plant[k])) {
+    plant.sample_interval = identified.sample_interval;
+  }
   return plant;
 }
 
@@ -144,36 +148,6 @@ async function submitDesign(event) {
   }
 }
 
-function parseCsv(text, cols) {
-  const rows = text.trim().split(/\r?\n/).map((r) => r.split(",").map((c) => c.trim()));
-  const head = rows.shift() || [];
-  const idx = cols.map((c) => head.indexOf(c));
-  return idx.some((i) => i < 0) ? null : idx.map((i) => rows.map((r) => Number(r[i])));
-}
-
-// the fitted model's response to the logged input: K e^{-Ls}/(s^2 + 2 zeta/T s + 1/T^2)
-function simulate(plant, offsets, t, u) {
-  const { K, L, T, zeta } = plant;
-  const y = new Array(t.length).fill(offsets.y0);
-  let x1 = 0, x2 = 0; // deviation output and its derivative
-  const inputAt = (time) => {
-    let k = 0;
-    while (k + 1 < t.length && t[k + 1] <= time) k++;
-    return time < t[0] ? offsets.u0 : u[k];
-  };
-  for (let k = 1; k < t.length; k++) {
-    const n = 20, h = (t[k] - t[k - 1]) / n;
-    for (let j = 0; j < n; j++) {
-      const du = inputAt(t[k - 1] + j * h - L) - offsets.u0;
-      const a = K * du - (2 * zeta / T) * x2 - x1 / (T * T);
-      x2 += h * a;
-      x1 += h * x2;
-    }
-    y[k] = offsets.y0 + x1;
-  }
-  return y;
-}
-
 function linePlot(title, xs, series, xlabel, ylabel) {
   const W = 640, H = 260, m = { l: 55, r: 10, t: 24, b: 36 };
   const all = series.flatMap((s) => s.y.filter(Number.isFinite));
@@ -193,30 +167,37 @@ function linePlot(title, xs, series, xlabel, ylabel) {
   return svg;
 }
 
+// the identified model's data interval: a job designs for at least half of it as the delay
+let identified = null;
+
 async function identifyCsv() {
   show("identify-error");
   $("identify-result").replaceChildren();
   const text = $("csv").value;
   const cols = [$("col-t").value, $("col-u").value, $("col-y").value];
-  const q = new URLSearchParams({ time: cols[0], input: cols[1], output: cols[2] });
+  const q = new URLSearchParams({ time: cols[0], input: cols[1], output: cols[2], curves: "true" });
+  if ($("initial-input").value.trim() !== "") q.set("initial_input", $("initial-input").value.trim());
   try {
     const doc = await api(`/v1/identify?${q}`, { method: "POST", headers: { "Content-Type": "text/csv" }, body: text });
-    const p = doc.plant, se = doc.stderr;
+    const p = doc.plant, se = doc.stderr, ci = doc.ci95;
     $("bench").value = "";
     for (const k of ["K", "L", "T", "zeta"]) $(k).value = p[k];
-    const rows = ["K", "L", "T", "zeta", "dc_gain"].map((k) =>
-      el("tr", {}, el("td", {}, k), el("td", {}, fmt(k === "dc_gain" ? doc.dc_gain : p[k])), el("td", {}, `± ${fmt(se[k], 2)}`)));
-    const table = el("table", {}, el("thead", {}, el("tr", {}, el("th", {}, "parameter"), el("th", {}, "value"), el("th", {}, "std. error"))), el("tbody", {}, ...rows));
+    identified = { plant: p, sample_interval: doc.sample_interval };
+    const names = { dc_gain: "dc gain", L: "delay L", tau1: "lag tau1", tau2: "lag tau2", T: "T", zeta: "ζ" };
+    const rows = Object.entries(doc.parameters).map(([k, v]) =>
+      el("tr", {}, el("td", {}, names[k] || k), el("td", {}, fmt(v)),
+        el("td", {}, se[k] === null ? "–" : `± ${fmt(se[k], 2)}`),
+        el("td", {}, `[${fmt(ci[k][0], 3)}, ${ci[k][1] === null ? "∞" : fmt(ci[k][1], 3)}]`)));
+    const table = el("table", {}, el("thead", {}, el("tr", {}, el("th", {}, "parameter"), el("th", {}, "value"),
+      el("th", {}, "std. error"), el("th", {}, "95 % interval"))), el("tbody", {}, ...rows));
     $("identify-result").append(
-      el("p", {}, `fitted ${doc.structure} model, NRMSE ${fmt(doc.fit.nrmse, 3)} %, R² ${fmt(doc.fit.r2, 4)} (${doc.n} samples); the plant fields above are filled in`),
-      table);
-    const data = parseCsv(text, cols);
-    if (data) {
-      const [t, u, y] = data;
-      const fit = simulate(p, doc.offsets, t, u);
-      $("identify-result").append(linePlot("step test: data and fitted model", t,
-        [{ y, label: "data", color: "#5b6475" }, { y: fit, label: "fitted model", color: "#d1242f" }], "time", "output"));
-    }
+      el("p", {}, `fitted ${doc.structure} model (least BIC of ${doc.candidates.length}), NRMSE ${fmt(doc.fit.nrmse, 3)} %, R² ${fmt(doc.fit.r2, 4)} (${doc.n} samples every ${fmt(doc.sample_interval, 3)} s); the plant fields above are filled in`),
+      table,
+      ...doc.warnings.map((w) => el("p", { class: "warning" }, `warning: ${w}`)));
+    const c = doc.curves;
+    $("identify-result").append(linePlot("step test: data and fitted model", c.t,
+      [{ y: c.y, label: `data (${cols[2]})`, color: "#5b6475" }, { y: c.fitted, label: "fitted model", color: "#d1242f" }],
+      `${cols[0]} (s)`, cols[2]));
   } catch (err) {
     show("identify-error", err);
   }

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any, NoReturn
 
@@ -66,9 +67,38 @@ def add_plant_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--L", type=float, help="dead time L > 0")
     g.add_argument("--T", type=float, help="lag T > 0")
     g.add_argument("--zeta-ol", type=float, dest="zeta_ol", help="open-loop damping > 0")
+    g.add_argument(
+        "--min-delay",
+        type=float,
+        metavar="L",
+        help="design for at least this delay (default for --model: half the data's sample "
+        "interval when the model's delay is shorter)",
+    )
 
 
 def plant_from_args(args: argparse.Namespace) -> SOPTD:
+    """The plant the command designs for or evaluates; what the delay floor changed is said
+    on stderr and kept in ``args.plant_notes`` (for the JSON documents' ``notes``)."""
+    from ..plants.delay_floor import floor_delay
+
+    plant, sample_interval = _given_plant(args)
+    try:
+        plant, notes = floor_delay(plant, sample_interval, getattr(args, "min_delay", None))
+    except OptionError as exc:
+        if exc.option == "min_delay" and not plant.L > 0:
+            raise UsageError(
+                "--L must be > 0 (dominant pole placement needs a dead time), got "
+                f"{plant.L}; or give --min-delay L to design for a delay"
+            ) from None
+        raise UsageError.of(exc) from None
+    for note in notes:
+        print(f"pidpole: note: {note}".replace("(min_delay", "(--min-delay"), file=sys.stderr)
+    args.plant_notes = notes
+    return plant
+
+
+def _given_plant(args: argparse.Namespace) -> tuple[SOPTD, float | None]:
+    """The plant as given, with the sample interval of its data (a model document's)."""
     explicit = {"K": args.K, "L": args.L, "T": args.T, "zeta": args.zeta_ol}
     given = [k for k, v in explicit.items() if v is not None]
     model = getattr(args, "model", None)
@@ -83,7 +113,7 @@ def plant_from_args(args: argparse.Namespace) -> SOPTD:
         name = {k.lower(): k for k in bench}.get(args.plant.strip().lower())  # g5 is G5
         if name is None:
             raise UsageError(f"unknown plant {args.plant!r}; choose one of {', '.join(bench)}")
-        return bench[name]
+        return bench[name], None
     if len(given) != 4:
         missing = ", ".join(
             f"--{k if k != 'zeta' else 'zeta-ol'}" for k in explicit if k not in given
@@ -91,12 +121,12 @@ def plant_from_args(args: argparse.Namespace) -> SOPTD:
         raise UsageError(
             f"a plant needs --plant NAME or all of --K --L --T --zeta-ol (missing {missing})"
         )
-    if args.L is not None and not args.L > 0:  # one rule, one message, for L < 0 and L = 0
+    if args.L is not None and args.L < 0:
         raise UsageError(
             f"--L must be > 0 (dominant pole placement needs a dead time), got {args.L}"
         )
     try:
-        return SOPTD(**explicit)
+        return SOPTD(**explicit), None
     except ValueError as exc:
         raise UsageError.of(exc, "invalid plant: ") from None
 
@@ -148,15 +178,19 @@ def flags_of(parser: argparse.ArgumentParser) -> dict[str, str]:
     return out
 
 
-def _plant_from_model(path: str) -> SOPTD:
-    """The plant of a model document (``{"plant": {"K", "L", "T", "zeta"}, ...}``)."""
+def _plant_from_model(path: str) -> tuple[SOPTD, float | None]:
+    """The plant of a model document (``{"plant": {"K", "L", "T", "zeta"}, ...}``) and the
+    sample interval of the data it was fitted to."""
     try:
         with open(path, encoding="utf-8") as fh:
             doc = json.load(fh)
-        return SOPTD.from_dict(doc["plant"])
+        interval = doc.get("sample_interval")
+        return SOPTD.from_dict(doc["plant"]), None if interval is None else float(interval)
     except OSError as exc:
         raise UsageError(f"--model {path}: {exc.strerror or exc}") from None
-    except (ValueError, KeyError, TypeError) as exc:
+    except UnicodeDecodeError:
+        raise UsageError(f"--model {path}: not a model document (not JSON text)") from None
+    except (ValueError, KeyError, TypeError, AttributeError) as exc:
         raise UsageError(f"--model {path}: not a model document ({exc})") from None
 
 

@@ -204,10 +204,16 @@ def _targets(max_ms: float | None, min_pm: float | None) -> str:
     return ", ".join(parts)
 
 
+def _with_notes(doc: dict[str, Any], args: argparse.Namespace) -> dict[str, Any]:
+    """The document with what the delay floor changed in the plant (``notes``), if anything."""
+    notes = getattr(args, "plant_notes", [])
+    return doc | {"notes": notes} if notes else doc
+
+
 def cmd_design(args: argparse.Namespace) -> int:
     result = run_design(args, plant_from_args(args))
     if args.json:
-        print_json(result.to_dict())
+        print_json(_with_notes(result.to_dict(), args))
     else:
         print(format_design(result))
     return 0
@@ -220,7 +226,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     result = run_design(args, plant)
     doc = compare(plant, result, seed=args.seed)
     if args.json:
-        print_json(doc)
+        print_json(_with_notes(doc, args))
         return 0
     keys = ("Ms", "Mt", "Gm", "Pm", "IAE_sp", "IAE_ld", "Jinfu", "u_kick")
     print(f"plant   {plant}")
