@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from datetime import datetime, timedelta, timezone
+from typing import Any
 
 import numpy as np
 import pytest
@@ -45,7 +46,7 @@ def write(t, u, y, *, sep=",", decimal=".", header=("time", "CV", "PV"), stamp=N
     return end.join(lines) + end
 
 
-FORMATS = {
+FORMATS: dict[str, dict[str, Any]] = {
     "comma": {},
     "semicolon decimal comma": {"sep": ";", "decimal": ","},
     "tab, no header": {"sep": "\t", "header": None},
@@ -270,4 +271,5 @@ def test_the_gunt_lab_log_loads_without_editing():
     assert res.parameters["tau1"] == pytest.approx(ref[3], rel=0.02)
     # the gain is known to about half a per cent, the delay far worse: as the data say
     assert res.stderr["dc_gain"] / res.dc_gain < 0.01
-    assert math.isfinite(res.stderr["L"]) and res.ci95["L"][0] > 0
+    se_L = res.stderr["L"]
+    assert se_L is not None and math.isfinite(se_L) and res.ci95["L"][0] > 0
