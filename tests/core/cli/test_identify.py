@@ -113,3 +113,38 @@ def test_a_model_file_of_the_wrong_shape_exits_2(tmp_path):
     path = tmp_path / "model.json"
     path.write_text('{"plant": [1, 1, 1, 1]}', encoding="utf-8")
     assert_usage_error(run("design", "--model", str(path)), "not a model document")
+
+
+def test_the_readmes_real_log_path_runs_on_the_tclab_log_as_published(tmp_path):
+    # the README's commands, as written, on the TCLab step test read from where it lies
+    import re
+    import shlex
+    import subprocess
+    from pathlib import Path
+
+    from tests.helpers import external
+
+    from ._run import PIDPOLE
+
+    log = external("kantor_step-test-data.csv")
+    readme = (Path(__file__).resolve().parents[3] / "README.md").read_text(encoding="utf-8")
+    section = readme[readme.index("A real log, as its logger wrote it") :]
+    block = re.search(r"```sh\n(.*?)```", section, flags=re.S)
+    assert block is not None
+    for line in block.group(1).strip().splitlines():
+        command = line.replace("scripts/pidpole", PIDPOLE).replace(
+            "step-test-data.csv", shlex.quote(str(log))
+        )
+        out = subprocess.run(
+            command, shell=True, cwd=tmp_path, capture_output=True, text=True, timeout=300
+        )
+        assert out.returncode == 0, (command, out.stderr)
+    assert "designing with L = 0.5 s" in out.stderr  # the last command: the design
+    model = tmp_path / "heater.json"
+    designed = run("design", "--model", str(model), "--samples", "50000", "--seed", "1", "--json")
+    doc = json.loads(designed.stdout)
+    assert doc["plant"]["L"] == 0.5 and "half the data's sample interval" in doc["notes"][0]
+    for controller in doc["robust"].values():
+        if controller is not None:
+            gains = (controller["Kp"], controller["Ki"], controller["Kd"])
+            assert all(isinstance(g, float) and abs(g) < 1e12 for g in gains), gains

@@ -371,7 +371,19 @@ def test_identify_bad_data_is_422_naming_the_field_and_too_many_rows_413(sqlite_
         r = c.post(
             "/v1/identify", content="t,u,y\n0,0,zero\n", headers={"Content-Type": "text/csv"}
         )
-        assert r.status_code == 422 and "column 'y', row 2" in r.json()["detail"][0]["msg"]
+        detail = r.json()["detail"][0]
+        assert r.status_code == 422 and detail["loc"] == ["query", "output"]
+        assert detail["msg"] == "y, line 2: 'zero' is not a finite number"
+        r = c.post(
+            "/v1/identify?time=Time",
+            content="t,u,y\n0,0,0\n",
+            headers={"Content-Type": "text/csv"},
+        )
+        assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["query", "time"]
+        r = c.post(
+            "/v1/identify?delimiter=pipe", content="t,u,y\n", headers={"Content-Type": "text/csv"}
+        )
+        assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["query", "delimiter"]
         r = c.post("/v1/identify", content=b"{not json", headers={"Content-Type": "text/plain"})
         assert r.status_code == 422
 
@@ -461,3 +473,46 @@ def test_responses_route_gives_the_librarys_responses_beside_the_baselines(sqlit
     assert r["controllers"]["robust (real)"]["setpoint_y"] == [
         float(lib.setpoint_y[i]) for i in pick
     ]
+
+
+def test_identify_reads_a_log_as_loggers_write_it_and_its_model_designs(sqlite_url):
+    # ';' between cells, decimal commas, ISO time stamps, and the step logged as two rows at
+    # the first instant: the same model as the library's on the numbers
+    from datetime import timedelta
+
+    from pidpole_core.plants.identification import identify, simulate
+
+    plant = test_bench()["G9"]
+    t = np.arange(0.0, 60.0, 0.25)
+    u = np.full(t.size, 2.0)
+    y = simulate(plant, np.r_[-1.0, t], np.r_[0.0, u], y0=5.0)[1:]
+    start = datetime(2026, 5, 4, 10, 0, 0)
+
+    def row(a: float, b: float, c: float) -> str:
+        stamp = (start + timedelta(seconds=float(a))).isoformat()
+        return ";".join([stamp, *(repr(float(v)).replace(".", ",") for v in (b, c))])
+
+    rows = [row(0.0, 0.0, y[0])] + [row(*v) for v in zip(t, u, y, strict=True)]
+    text = "stamp;OP;PV\n" + "\n".join(rows) + "\n"
+    want = jsonable(identify(t, u, y, initial_input=0.0).to_dict())
+    with client_for(sqlite_url) as c:
+        r = c.post(
+            "/v1/identify?time=stamp&input=OP&output=PV",
+            content=text,
+            headers={"Content-Type": "text/csv"},
+        )
+        assert r.status_code == 200, r.text
+        assert r.json() == want
+        doc = r.json()
+        # a model is submitted with its data's sample interval: a delay below half of it is
+        # designed for as half of it, and the result says so
+        model = {**doc["plant"], "L": 0.0, "sample_interval": doc["sample_interval"]}
+        job = c.post("/v1/jobs", json={"plant": model, "samples": 2000, "seed": 1})
+        assert job.status_code == 202, job.text
+        done = wait_finished(c, f"/v1/jobs/{job.json()['id']}")
+        assert done["status"] == "succeeded", done
+        result = c.get(f"/v1/jobs/{job.json()['id']}/result").json()
+        assert result["plant"]["L"] == pytest.approx(0.125)
+        assert result["notes"] and "half the data's sample interval" in result["notes"][0]
+        bad = c.post("/v1/jobs", json={"plant": {**doc["plant"], "L": 0.0}, "samples": 2000})
+        assert bad.status_code == 422 and "min_delay" in bad.json()["detail"][0]["msg"]

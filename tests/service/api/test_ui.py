@@ -15,7 +15,7 @@ import pytest
 
 from pidpole.api.main import create_app
 from pidpole.services.settings import Settings
-from tests.helpers import require
+from tests.helpers import external, require
 
 from ..helpers import serve_live
 
@@ -204,6 +204,35 @@ def test_a_step_test_pasted_as_csv_is_identified(live, browser):
         shown = float(browser.find_element(By.ID, key).get_attribute("value"))
         assert shown == pytest.approx(api["plant"][key], rel=1e-12)
     shot(browser, "identified")
+
+
+def test_the_tclab_log_as_published_is_identified_on_the_page(live, browser):
+    # the real heater log: its step written as two rows at t = 0, no measurable delay
+    from selenium.webdriver.common.by import By
+
+    log = external("kantor_step-test-data.csv").read_text()
+    start_page(browser, live)
+    browser.find_element(By.CSS_SELECTOR, "#identify-box summary").click()
+    browser.execute_script("document.getElementById('csv').value = arguments[0]", log)
+    for field, value in (("col-t", "Time"), ("col-u", "Q1"), ("col-y", "T1")):
+        type_into(browser, field, value)
+    browser.find_element(By.ID, "identify").click()
+    wait_for(browser, lambda: browser.find_elements(By.CSS_SELECTOR, "#identify-result svg"))
+    api = httpx.post(
+        live + "/v1/identify",
+        params={"time": "Time", "input": "Q1", "output": "T1"},
+        content=log,
+        headers={"content-type": "text/csv"},
+    ).json()
+    cells = {
+        row.find_elements(By.TAG_NAME, "td")[0].text: row.find_elements(By.TAG_NAME, "td")[1].text
+        for row in browser.find_elements(By.CSS_SELECTOR, "#identify-result tbody tr")
+    }
+    assert float(cells["dc gain"]) == pytest.approx(api["parameters"]["dc_gain"], rel=1e-3)
+    assert float(cells["lag tau1"]) == pytest.approx(api["parameters"]["tau1"], rel=1e-3)
+    warnings = [w.text for w in browser.find_elements(By.CSS_SELECTOR, "#identify-result .warning")]
+    assert any(w.startswith("warning: no delay") for w in warnings), warnings
+    shot(browser, "identified-tclab")
 
 
 def test_with_api_keys_the_page_asks_for_one_and_sends_it(sqlite_url):
