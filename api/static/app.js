@@ -1,14 +1,8 @@
 // pidpole's page: the HTTP API of this server, nothing else (no CDN, no build step).
+import { fmt } from "./format.js";
 
 const $ = (id) => document.getElementById(id);
 const KEY = "pidpole.api-key";
-
-function fmt(x, digits = 4) {
-  if (x === null || x === undefined) return "–";
-  if (typeof x === "boolean") return x ? "yes" : "no";
-  if (!Number.isFinite(x)) return String(x);
-  return Number(x).toPrecision(digits).replace(/\.?0+(e|$)/, "$1");
-}
 
 function el(tag, attrs = {}, ...children) {
   const node = document.createElement(tag);
@@ -289,6 +283,8 @@ function renderResult(jobId, doc) {
   $("link-csv").dataset.download = `pidpole-${jobId.slice(0, 8)}-points.csv`;
   keyedLink($("link-json"));
   keyedLink($("link-csv"));
+  // what was designed differently from the request (a delay below half the data's interval)
+  $("result-notes").replaceChildren(...(doc.notes || []).map((n) => el("p", { class: "warning" }, `note: ${n}`)));
   const body = $("robust").tBodies[0];
   body.replaceChildren(...doc.pole_types.map((pt) => {
     const r = doc.robust[pt];
