@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from typing import Any
 
 from ..choices import DISCRETIZATIONS, TIME_UNITS
@@ -54,6 +55,9 @@ def cmd_convert(args: argparse.Namespace) -> int:
         )
     except ValueError as exc:
         raise UsageError.of(exc) from None
+    for warning in doc["warnings"]:
+        text = warning.replace("filter_n or filter_tf", "--filter-n or --filter-tf")
+        print(f"pidpole: warning: {text}", file=sys.stderr)
     if args.json:
         print_json(doc)
         return 0

@@ -188,8 +188,11 @@ def convert(
     minutes; ``proportional_band`` adds ``PB = 100 / Kc`` (percent) to the standard form.
 
     Returns ``{"parallel", "standard", "series" (None without one), "series_note", "Tf",
-    "units", "discrete" (None without Ts)}``; ``discrete`` holds ``Ts``, ``method``, ``b``,
-    ``a``, and the difference equations ``position`` and ``velocity``.
+    "units", "discrete" (None without Ts), "warnings"}``; ``discrete`` holds ``Ts``,
+    ``method``, ``b``, ``a``, the controller's ``poles`` (``[re, im]``), and the difference
+    equations ``position`` and ``velocity``; ``warnings`` says when a pole is outside the unit
+    circle, or on it other than the integrator's ``z = 1``, or the filter is faster than half
+    the sample period.
 
     Examples
     --------
@@ -225,17 +228,56 @@ def convert(
         "units": units,
         "discrete": None,
     }
+    doc["warnings"] = []
     if Ts is not None:
-        b, a = discretize(Kp, Ki, Kd, tf, float(Ts), method)
+        with np.errstate(all="ignore"):  # overflow is refused below, not warned of
+            b, a = discretize(Kp, Ki, Kd, tf, float(Ts), method)
+        if not all(math.isfinite(v) for v in (*b, *a)):
+            raise OptionError(
+                "Ts", f"gives non-finite coefficients at {float(Ts):.4g}: choose another"
+            )
+        poles = np.roots(a) if any(a[1:]) else np.array([])
         doc["discrete"] = {
             "Ts": float(Ts) / scale,
             "method": method,
             "b": b,
             "a": a,
+            "poles": [[float(z.real), float(z.imag)] for z in poles],
             "position": _position(b, a),
             "velocity": _velocity(b, a),
         }
+        doc["warnings"] = _discrete_warnings(poles, tf, float(Ts), method)
     return doc
+
+
+def _discrete_warnings(poles: np.ndarray, Tf: float, Ts: float, method: str) -> list[str]:
+    """What is wrong with the discrete controller: a pole outside the unit circle, or on it
+    other than the integrator's ``z = 1``, and a filter faster than the sampling."""
+    out = []
+    for z in poles:
+        r = abs(complex(z))
+        if abs(complex(z) - 1.0) < 1e-9:
+            continue  # the integrator
+        where = f"{complex(z).real:.4g}" + (f"{complex(z).imag:+.4g}j" if abs(z.imag) > 0 else "")
+        if r > 1.0 + 1e-9:
+            fix = (
+                f"forward Euler needs Ts < 2 Tf (here Ts {Ts:.4g}, Tf {Tf:.4g}): use tustin "
+                "or backward, or a smaller Ts"
+                if method == "forward"
+                else "choose a smaller Ts"
+            )
+            out.append(f"unstable: the discrete controller has a pole at z = {where}; {fix}")
+        elif r > 1.0 - 1e-9:
+            out.append(
+                f"rings at the Nyquist frequency: a pole at z = {where} on the unit circle "
+                "(a derivative without a filter); add a filter (filter_n or filter_tf)"
+            )
+    if 0.0 < Tf < Ts / 2.0:
+        out.append(
+            f"the derivative filter Tf = {Tf:.4g} is faster than half the sample period "
+            f"({Ts / 2:.4g}): sampled at Ts it cannot act; choose Tf >= Ts / 2"
+        )
+    return out
 
 
 def _equation(lhs: str, terms: list[tuple[float, str]]) -> str:

@@ -11,9 +11,11 @@ def test_convert_json_and_text():
     out = run("convert", "--gains", "2", "0.5", "1", "--filter-n", "10", "--ts", "0.1", "--json")
     assert out.returncode == 0, out.stderr
     doc = json.loads(out.stdout)
-    assert set(doc) == {"parallel", "standard", "series", "series_note", "Tf", "units", "discrete"}
+    assert set(doc) == {
+        "parallel", "standard", "series", "series_note", "Tf", "units", "discrete", "warnings",
+    }  # fmt: skip
     assert doc["standard"] == {"Kc": 2.0, "Ti": 4.0, "Td": 0.5} and doc["Tf"] == pytest.approx(0.05)
-    assert set(doc["discrete"]) == {"Ts", "method", "b", "a", "position", "velocity"}
+    assert set(doc["discrete"]) == {"Ts", "method", "b", "a", "poles", "position", "velocity"}
     assert doc["discrete"]["a"][0] == 1.0 and len(doc["discrete"]["b"]) == 3
     text = run("convert", "--gains", "1", "1", "1")
     assert text.returncode == 0 and "series    none: no series form" in text.stdout

@@ -14,6 +14,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 from scipy import signal
 
+from pidpole_core.exceptions import OptionError
 from pidpole_core.implement.forms import (
     convert,
     discretize,
@@ -137,3 +138,41 @@ def test_convert_document_filter_units_and_band():
         convert(1.0, 1.0, 1.0, N=10, Tf=0.1)
     with pytest.raises(ValueError, match="Td = Kd/Kp > 0"):
         convert(1.0, 1.0, 0.0, N=10)
+
+
+def test_the_discrete_controller_says_where_its_poles_are():
+    # closed forms: forward Euler maps the filter's pole s = -1/Tf to z = 1 - Ts/Tf, backward
+    # Euler to 1/(1 + Ts/Tf), Tustin to (1 - Ts/(2 Tf))/(1 + Ts/(2 Tf)); the integrator to 1
+    Tf, Ts = 0.1, 0.5
+    expected = {
+        "forward": 1.0 - Ts / Tf,
+        "backward": 1.0 / (1.0 + Ts / Tf),
+        "tustin": (1.0 - Ts / (2 * Tf)) / (1.0 + Ts / (2 * Tf)),
+    }
+    for method, pole in expected.items():
+        doc = convert(1.0, 1.0, 1.0, Tf=Tf, Ts=Ts, method=method)
+        got = sorted(z[0] for z in doc["discrete"]["poles"])
+        assert got == pytest.approx(sorted([1.0, pole]), abs=1e-12), method
+        assert all(z[1] == 0.0 for z in doc["discrete"]["poles"])
+    # forward Euler with Ts > 2 Tf: z = -4, outside the unit circle, and said
+    unstable = convert(1.0, 1.0, 1.0, Tf=Tf, Ts=Ts, method="forward")["warnings"]
+    assert any(
+        w.startswith("unstable: the discrete controller has a pole at z = -4") for w in unstable
+    )
+    assert not any(
+        w.startswith("unstable")
+        for w in convert(1.0, 1.0, 1.0, Tf=0.5, Ts=0.1, method="forward")["warnings"]
+    )
+    # Tustin without a filter: a pole at z = -1, ringing at the Nyquist frequency
+    ringing = convert(1.0, 1.0, 1.0, Ts=0.1)["warnings"]
+    assert any("rings at the Nyquist frequency: a pole at z = -1" in w for w in ringing)
+    assert convert(1.0, 1.0, 1.0, N=10, Ts=0.01)["warnings"] == []
+    # a filter faster than half the sample period
+    fast = convert(1.0, 1.0, 1.0, Tf=0.01, Ts=0.1)["warnings"]
+    assert any("faster than half the sample period" in w for w in fast)
+
+
+def test_non_finite_coefficients_are_refused():
+    with pytest.raises(OptionError) as caught:
+        convert(1.0, 1.0, 1.0, N=10, Ts=1e300)
+    assert caught.value.option == "Ts"
