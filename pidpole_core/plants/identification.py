@@ -190,6 +190,17 @@ def _shape_poles(structure: str, shape: Sequence[float] | np.ndarray) -> tuple[A
 
 
 @dataclass(frozen=True)
+class _Record:
+    """The data a fit sees: sample times, the held input, the input before the record, and
+    the output."""
+
+    t: np.ndarray
+    u: np.ndarray
+    u0: float
+    y: np.ndarray
+
+
+@dataclass(frozen=True)
 class _Candidate:
     """One structure's least-squares fit, with or without a delay."""
 
@@ -324,15 +335,10 @@ def _check_data(
 
 
 def _projected(
-    structure: str,
-    delayed: bool,
-    t: np.ndarray,
-    u: np.ndarray,
-    u0: float,
-    y: np.ndarray,
-    theta: np.ndarray,
+    structure: str, delayed: bool, rec: _Record, theta: np.ndarray
 ) -> tuple[np.ndarray, float, float]:
     """Residuals with the gain and the offset solved linearly: ``(residual, Kdc, y0)``."""
+    t, u, u0, y = rec.t, rec.u, rec.u0, rec.y
     L = float(theta[0]) if delayed else 0.0
     shape = theta[1:] if delayed else theta
     tau, delta = _events(t, u, L, u0)
@@ -342,13 +348,12 @@ def _projected(
     return y - (y0 + kdc * r), float(kdc), float(y0)
 
 
-def _three_point_start(
-    t: np.ndarray, u: np.ndarray, u0: float, y: np.ndarray
-) -> dict[str, np.ndarray]:
+def _three_point_start(rec: _Record) -> dict[str, np.ndarray]:
     """Starting values ``(L, shape...)`` for one input step: the 20/50/80 % times of the
     smoothed response, matched to the model family's normalised step response (``{}`` when it
     does not apply)."""
-    k = np.flatnonzero(np.diff(u, prepend=u0))
+    t, u, y = rec.t, rec.u, rec.y
+    k = np.flatnonzero(np.diff(u, prepend=rec.u0))
     if k.size != 1:
         return {}
     t0 = t[k[0]]
@@ -395,15 +400,10 @@ def _three_point_start(
 
 
 def _coarse_start(
-    structure: str,
-    delayed: bool,
-    t: np.ndarray,
-    u: np.ndarray,
-    u0: float,
-    y: np.ndarray,
-    bounds: tuple[np.ndarray, np.ndarray],
+    structure: str, delayed: bool, rec: _Record, bounds: tuple[np.ndarray, np.ndarray]
 ) -> np.ndarray:
     """The best point of a coarse grid over the delay and the time constants."""
+    t, u, u0, y = rec.t, rec.u, rec.u0, rec.y
     idx = np.unique(np.linspace(0, t.size - 1, min(t.size, _COARSE_POINTS)).astype(int))
     first_change = t[np.flatnonzero(np.diff(u, prepend=u0))[0]]
     span = t[-1] - first_change
@@ -431,24 +431,17 @@ def _coarse_start(
     return best[1]
 
 
-def _model(structure: str, t: np.ndarray, u: np.ndarray, u0: float, phi: np.ndarray) -> np.ndarray:
+def _model(structure: str, rec: _Record, phi: np.ndarray) -> np.ndarray:
     """The model's output for ``phi = (dc_gain, L, shape..., y0)``."""
     kdc, L, y0 = float(phi[0]), float(phi[1]), float(phi[-1])
-    tau, delta = _events(t, u, L, u0)
-    return y0 + kdc * _unit_response(t, tau, delta, _shape_poles(structure, phi[2:-1]))
+    tau, delta = _events(rec.t, rec.u, L, rec.u0)
+    return y0 + kdc * _unit_response(rec.t, tau, delta, _shape_poles(structure, phi[2:-1]))
 
 
-def _covariance(
-    structure: str,
-    delayed: bool,
-    t: np.ndarray,
-    u: np.ndarray,
-    u0: float,
-    y: np.ndarray,
-    phi: np.ndarray,
-) -> np.ndarray:
+def _covariance(structure: str, delayed: bool, rec: _Record, phi: np.ndarray) -> np.ndarray:
     """``s^2 (J'J)^-1`` with ``J`` the central-difference Jacobian in ``phi = (dc_gain, L,
     shape..., y0)``; without a delay the row and column of ``L`` are zero (``L`` is fixed)."""
+    t, y = rec.t, rec.y
     n, p = y.size, phi.size
     free = [i for i in range(p) if delayed or i != 1]
     J = np.zeros((n, p))
@@ -460,10 +453,10 @@ def _covariance(
         hi[i] += h
         if i == 1 and lo[i] < 0:  # the delay cannot go negative: one-sided
             lo[i] = phi[i]
-            J[:, i] = (_model(structure, t, u, u0, hi) - _model(structure, t, u, u0, lo)) / h
+            J[:, i] = (_model(structure, rec, hi) - _model(structure, rec, lo)) / h
             continue
-        J[:, i] = (_model(structure, t, u, u0, hi) - _model(structure, t, u, u0, lo)) / (2.0 * h)
-    residual = y - _model(structure, t, u, u0, phi)
+        J[:, i] = (_model(structure, rec, hi) - _model(structure, rec, lo)) / (2.0 * h)
+    residual = y - _model(structure, rec, phi)
     s2 = float(residual @ residual) / max(n - len(free), 1)
     cov = np.zeros((p, p))
     sub = np.ix_(free, free)
@@ -516,7 +509,7 @@ def identify(
     u0 = float(ua[0] if initial_input is None else initial_input)
     try:
         with np.errstate(all="ignore"):
-            return _identify(ta, ua, u0, ya, structure)
+            return _identify(_Record(ta, ua, u0, ya), structure)
     except (np.linalg.LinAlgError, OverflowError, ZeroDivisionError) as exc:
         raise ValueError(f"the data cannot be fitted ({type(exc).__name__}: {exc})") from None
 
@@ -524,20 +517,17 @@ def identify(
 def _fit(
     structure: str,
     delayed: bool,
-    t: np.ndarray,
-    u: np.ndarray,
-    u0: float,
-    y: np.ndarray,
+    rec: _Record,
     bounds: tuple[np.ndarray, np.ndarray],
     start: np.ndarray | None,
 ) -> _Candidate:
-    x0s = [_coarse_start(structure, delayed, t, u, u0, y, bounds)]
+    x0s = [_coarse_start(structure, delayed, rec, bounds)]
     if start is not None:
         x0s.append(np.clip(start if delayed else start[1:], bounds[0], bounds[1]))
     best: _Candidate | None = None
     for x0 in x0s:
         sol = least_squares(
-            lambda th: _projected(structure, delayed, t, u, u0, y, th)[0],
+            lambda th: _projected(structure, delayed, rec, th)[0],
             x0,
             bounds=bounds,
             x_scale="jac",
@@ -546,17 +536,16 @@ def _fit(
             gtol=1e-12,
             max_nfev=400,
         )
-        residual, kdc, y0 = _projected(structure, delayed, t, u, u0, y, sol.x)
+        residual, kdc, y0 = _projected(structure, delayed, rec, sol.x)
         sse = float(residual @ residual)
         if best is None or sse < best.sse:
-            best = _Candidate(structure, delayed, sol.x, sse, kdc, y0, int(y.size))
+            best = _Candidate(structure, delayed, sol.x, sse, kdc, y0, int(rec.y.size))
     assert best is not None
     return best
 
 
-def _identify(
-    ta: np.ndarray, ua: np.ndarray, u0: float, ya: np.ndarray, structure: str
-) -> Identification:
+def _identify(rec: _Record, structure: str) -> Identification:
+    ta, ua, u0, ya = rec.t, rec.u, rec.u0, rec.y
     changes = np.flatnonzero(np.diff(ua, prepend=u0))
     first_change = float(ta[changes[0]])
     span = float(ta[-1] - first_change)
@@ -570,7 +559,7 @@ def _identify(
         "overdamped": ([lo_T, lo_T], [hi_T, hi_T]),
         "underdamped": ([lo_T, 0.05], [hi_T, 0.999]),
     }
-    starts = _three_point_start(ta, ua, u0, ya)
+    starts = _three_point_start(rec)
     structures = tuple(SHAPES) if structure == "auto" else (structure,)
     fits = []
     for s in structures:
@@ -580,7 +569,7 @@ def _identify(
                 np.array(([0.0] if delayed else []) + lo),
                 np.array(([L_max] if delayed else []) + hi),
             )
-            fits.append(_fit(s, delayed, ta, ua, u0, ya, bounds, starts.get(s)))
+            fits.append(_fit(s, delayed, rec, bounds, starts.get(s)))
     chosen = min(fits, key=lambda c: c.bic)
     if chosen.delayed and chosen.L <= 1e-9 * span:  # at the bound: the same as no delay
         chosen = next(c for c in fits if c.structure == chosen.structure and not c.delayed)
@@ -589,7 +578,7 @@ def _identify(
         raise ValueError("the data cannot be fitted: no finite model with a non-zero gain")
     names = ["dc_gain", "L", *SHAPES[chosen.structure]]
     phi = np.array([params[k] for k in names] + [chosen.y0])
-    cov = _covariance(chosen.structure, chosen.delayed, ta, ua, u0, ya, phi)
+    cov = _covariance(chosen.structure, chosen.delayed, rec, phi)
     n, p = ya.size, chosen.k
     from scipy.stats import t as student
 
@@ -602,13 +591,13 @@ def _identify(
     if not chosen.delayed:
         stderr["L"] = None
         delayed_twin = next(c for c in fits if c.structure == chosen.structure and c.delayed)
-        ci95["L"] = (0.0, _upper_delay(delayed_twin, ta, ua, u0, ya, q))
+        ci95["L"] = (0.0, _upper_delay(delayed_twin, rec, q))
     free = [i for i, k in enumerate(names) if chosen.delayed or k != "L"]
     covariance = {
         "parameters": [names[i] for i in free],
         "matrix": cov[np.ix_(free, free)].tolist(),
     }
-    residual = ya - _model(chosen.structure, ta, ua, u0, phi)
+    residual = ya - _model(chosen.structure, rec, phi)
     sse = float(residual @ residual)
     sst = float(np.sum((ya - ya.mean()) ** 2))
     fit = {
@@ -618,7 +607,7 @@ def _identify(
     }
     plant = _plant_of(chosen.structure, params)
     interval = float(np.median(np.diff(ta)))
-    warnings = _warnings(chosen, params, ta, ua, u0, stderr, cov, names, fit, L_max, interval)
+    warnings = _warnings(chosen, params, rec, stderr, cov, names, fit, L_max, interval)
     candidates = [
         {
             "structure": c.structure,
@@ -663,15 +652,13 @@ def _log_interval(value: float, se: float, q: float) -> tuple[float | None, floa
     return (min(lo, hi), max(lo, hi))
 
 
-def _upper_delay(
-    twin: _Candidate, t: np.ndarray, u: np.ndarray, u0: float, y: np.ndarray, q: float
-) -> float | None:
+def _upper_delay(twin: _Candidate, rec: _Record, q: float) -> float | None:
     """The largest delay the data allow when they cannot tell it from zero: the delayed fit's
     estimate plus ``q`` of its standard errors."""
     names = ["dc_gain", "L", *SHAPES[twin.structure]]
     params = twin.parameters()
     phi = np.array([params[k] for k in names] + [twin.y0])
-    cov = _covariance(twin.structure, True, t, u, u0, y, phi)
+    cov = _covariance(twin.structure, True, rec, phi)
     se = math.sqrt(max(float(cov[1, 1]), 0.0))
     upper = twin.L + q * se
     return upper if math.isfinite(upper) else None
@@ -690,9 +677,7 @@ def _plant_of(structure: str, params: dict[str, float]) -> SOPTD:
 def _warnings(
     chosen: _Candidate,
     params: dict[str, float],
-    t: np.ndarray,
-    u: np.ndarray,
-    u0: float,
+    rec: _Record,
     stderr: dict[str, float | None],
     cov: np.ndarray,
     names: list[str],
@@ -700,6 +685,7 @@ def _warnings(
     L_max: float,
     interval: float,
 ) -> list[str]:
+    t, u, u0 = rec.t, rec.u, rec.u0
     out = []
     changes = t[np.flatnonzero(np.diff(u, prepend=u0))]
     span = t[-1] - t[0]

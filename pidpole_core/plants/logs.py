@@ -27,6 +27,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -75,28 +76,11 @@ class Log:
     notes: list[str] = field(default_factory=list)
 
 
-def read_log(
-    path: str | Path,
-    *,
-    time: str | int = "t",
-    input: str | int = "u",
-    output: str | int = "y",
-    delimiter: str | None = None,
-    decimal: str | None = None,
-    time_unit: str = "s",
-) -> Log:
-    """The log in the file at ``path`` (see :func:`parse_log`)."""
+def read_log(path: str | Path, **options: Any) -> Log:
+    """The log in the file at ``path``; ``options`` are :func:`parse_log`'s."""
     with open(path, encoding="utf-8-sig", errors="replace", newline="") as fh:
         text = fh.read()
-    return parse_log(
-        text,
-        time=time,
-        input=input,
-        output=output,
-        delimiter=delimiter,
-        decimal=decimal,
-        time_unit=time_unit,
-    )
+    return parse_log(text, **options)
 
 
 def parse_log(
