@@ -80,6 +80,11 @@ ComputeSlot = Depends(compute_slot)
 BUSY_RESPONSES: dict[int | str, dict[str, Any]] = {
     503: {"description": "every computation slot is busy (Retry-After)"}
 }
+#: taken by a route with a request body: the body-size limit (PIDPOLE_MAX_BODY_BYTES) answers
+#: before any of it is parsed
+BODY_RESPONSES: dict[int | str, dict[str, Any]] = {
+    413: {"description": "the body is larger than this service takes"}
+}
 OwnerDep = Annotated[str | None, Depends(get_owner)]
 DispatcherDep = Annotated[Dispatcher, Depends(get_dispatcher)]
 

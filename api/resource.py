@@ -23,7 +23,7 @@ from pidpole.services.queries import owned_by, page, status_filter
 from pidpole.services.settings import Settings
 
 from .answers import MAX_OFFSET, get_owned, require_succeeded
-from .deps import AUTH_RESPONSES, DispatcherDep, OwnerDep, SessionDep, SettingsDep
+from .deps import AUTH_RESPONSES, BODY_RESPONSES, DispatcherDep, OwnerDep, SessionDep, SettingsDep
 from .schemas import Status
 
 __all__ = ["JobKind", "parameter", "resource_router"]
@@ -114,6 +114,7 @@ def resource_router(kind: JobKind) -> APIRouter:
         response_model=kind.out,
         description=kind.docs["submit"],
         responses={
+            **BODY_RESPONSES,
             422: {"description": "invalid request, the field is named"},
             429: {"description": f"too many active {kind.plural} for this key"},
             503: {"description": "the broker is unreachable; nothing was queued"},

@@ -10,7 +10,7 @@ from pidpole_core.implement.forms import convert
 from pidpole_core.serialize import jsonable
 
 from ..answers import invalid
-from ..deps import AUTH_RESPONSES, BUSY_RESPONSES, ComputeSlot, OwnerDep
+from ..deps import AUTH_RESPONSES, BODY_RESPONSES, BUSY_RESPONSES, ComputeSlot, OwnerDep
 from ..schemas import ConvertIn
 
 #: the request's fields of convert()'s parameters (the library spells them as the literature)
@@ -22,7 +22,9 @@ FIELDS: dict[str, tuple[str | int, ...]] = {
     **{g: ("gains", g) for g in ("Kp", "Ki", "Kd")},
 }
 
-router = APIRouter(prefix="/v1", tags=["convert"], responses=AUTH_RESPONSES | BUSY_RESPONSES)
+router = APIRouter(
+    prefix="/v1", tags=["convert"], responses=AUTH_RESPONSES | BUSY_RESPONSES | BODY_RESPONSES
+)
 
 
 @router.post(

@@ -11,7 +11,7 @@ from pidpole_core.implement.forms import filter_time
 from pidpole_core.serialize import jsonable
 
 from ..answers import invalid
-from ..deps import AUTH_RESPONSES, BUSY_RESPONSES, ComputeSlot, OwnerDep
+from ..deps import AUTH_RESPONSES, BODY_RESPONSES, BUSY_RESPONSES, ComputeSlot, OwnerDep
 from ..schemas import EvaluateIn
 
 #: the request's fields of the library's parameters (the filter and the plant's)
@@ -21,7 +21,9 @@ FIELDS: dict[str, tuple[str | int, ...]] = {
     **{p: ("plant", p) for p in ("K", "L", "T", "zeta")},
 }
 
-router = APIRouter(prefix="/v1", tags=["evaluate"], responses=AUTH_RESPONSES | BUSY_RESPONSES)
+router = APIRouter(
+    prefix="/v1", tags=["evaluate"], responses=AUTH_RESPONSES | BUSY_RESPONSES | BODY_RESPONSES
+)
 
 
 @router.post(

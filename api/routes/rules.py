@@ -10,10 +10,12 @@ from pidpole_core.serialize import jsonable
 from pidpole_core.studies.rules import rules_document
 
 from ..answers import unprocessable
-from ..deps import AUTH_RESPONSES, BUSY_RESPONSES, ComputeSlot, OwnerDep
+from ..deps import AUTH_RESPONSES, BODY_RESPONSES, BUSY_RESPONSES, ComputeSlot, OwnerDep
 from ..schemas import RulesFitIn
 
-router = APIRouter(prefix="/v1/rules", tags=["rules"], responses=AUTH_RESPONSES | BUSY_RESPONSES)
+router = APIRouter(
+    prefix="/v1/rules", tags=["rules"], responses=AUTH_RESPONSES | BUSY_RESPONSES | BODY_RESPONSES
+)
 
 
 @router.post(
