@@ -91,6 +91,15 @@ class PlantIn(StrictModel):
             raise ValueError("K must be non-zero")
         return v
 
+    @field_validator("L")
+    @classmethod
+    def _delay(cls, v: float | None) -> float | None:
+        # 0 is an identified model without a delay (floored by sample_interval or min_delay);
+        # a delay between 0 and 1e-6 is neither a model's nor one the numerics are tested on
+        if v is not None and 0 < v < 1e-6:
+            raise ValueError("L must be 0 (no delay) or within [1e-6, 1e6]")
+        return v
+
     @model_validator(mode="after")
     def _one_form(self) -> PlantIn:
         params = [self.K, self.L, self.T, self.zeta]

@@ -129,6 +129,8 @@ def test_the_vocabulary_reader_sees_a_literal_inside_an_optional_list():
 
 #: what a design takes besides its method's options: the plant, the budget, the box
 DESIGN_INPUTS_CLI = {"plant", "model", "K", "L", "T", "zeta_ol", "samples", "seed", "preset"}
+#: what the command line takes of the plant beyond its parameters, and the request's plant too
+PLANT_OPTIONS = {"min_delay"}
 DESIGN_BOX_CLI = {"m", "zeta_cl", "omega_cl"}
 #: how the command line runs and prints it (never a change of the result)
 DESIGN_RUN_CLI = {"shards", "threads", "json", "no_progress"}
@@ -137,7 +139,10 @@ DESIGN_RUN_CLI = {"shards", "threads", "json", "no_progress"}
 def test_the_design_options_are_declared_once_and_offered_everywhere():
     cli = set(_dests(_command("design")))
     assert set(METHOD_OPTIONS) <= cli
-    assert cli - set(METHOD_OPTIONS) == DESIGN_INPUTS_CLI | DESIGN_BOX_CLI | DESIGN_RUN_CLI
+    assert cli - set(METHOD_OPTIONS) == (
+        DESIGN_INPUTS_CLI | DESIGN_BOX_CLI | DESIGN_RUN_CLI | PLANT_OPTIONS
+    )
+    assert PLANT_OPTIONS <= set(schemas.PlantIn.model_fields)
     http = set(schemas.JobIn.model_fields)
     assert set(METHOD_OPTIONS) <= http
     assert http - set(METHOD_OPTIONS) == {"plant", "samples", "seed", "design_space", "preset"}
