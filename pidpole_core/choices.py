@@ -18,6 +18,8 @@ DEFAULT_KP_FROM = ("s1", "s2", "s3", "s4")
 STABILITY_MODES = ("pade", "exact")
 #: named design boxes (:data:`pidpole_core.tuning.sampling.PRESETS`)
 PRESET_NAMES = ("stated", "published")
+#: the unit of the box's omega_cl: rad/s, or 1/tau with tau the plant's time scale
+BOX_SCALES = ("absolute", "plant")
 
 # identification (pidpole_core.plants)
 #: model structures :func:`pidpole_core.plants.identification.identify` fits: the best by

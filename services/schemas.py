@@ -232,6 +232,11 @@ class JobIn(StrictModel):
         None, ge=1, le=12, description="Padé order of the stability test (null: pade_order)"
     )
     stability: Literal["pade", "exact"] = "pade"
+    box_scale: Literal["absolute", "plant"] = Field(
+        "absolute",
+        description="omega_cl in rad/s, or in units of 1/tau_s with tau_s = (L + 2 zeta "
+        "T)^(2/3) L^(1/3) the plant's time scale (plant: the design is time-stretch invariant)",
+    )
     max_ms: float | None = Field(
         None, gt=1, le=1e6, description="keep samples with Ms <= max_ms (true delay)"
     )

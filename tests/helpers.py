@@ -23,6 +23,8 @@ DESIGN_KEYS = frozenset(
         "kp_from",
         "max_ms",
         "min_pm",
+        "box_scale",
+        "absolute_design_space",
         "counts",
         "volume_fraction",
         "selected",

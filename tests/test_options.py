@@ -76,6 +76,7 @@ VOCABULARIES = [
     (schemas.JobIn, "stability", choices.STABILITY_MODES),
     (schemas.JobIn, "formulas", choices.FORMULAS),
     (schemas.JobIn, "pole_types", choices.POLE_TYPES),
+    (schemas.JobIn, "box_scale", choices.BOX_SCALES),
     (schemas.StudyIn, "preset", choices.PRESET_NAMES),
     (schemas.StudyIn, "formulas", choices.FORMULAS),
     (schemas.StudyIn, "pole_types", choices.POLE_TYPES),
@@ -98,6 +99,7 @@ CLI_VOCABULARIES = [
     ("design", "preset", choices.PRESET_NAMES),
     ("design", "stability", choices.STABILITY_MODES),
     ("design", "formulas", choices.FORMULAS),
+    ("design", "box_scale", choices.BOX_SCALES),
     ("study", "preset", choices.PRESET_NAMES),
     ("study", "rule_scaling", choices.SCALINGS),
     ("identify", "structure", choices.STRUCTURES),
@@ -157,7 +159,9 @@ def test_the_design_defaults_agree_on_every_face():
     signature = inspect.signature(design).parameters
     for name in METHOD_OPTIONS:
         expected = _norm(declared[name])
-        assert _norm(cli[name].default) == expected, name
+        # --box-scale's default depends on the plant's source (plant for --model)
+        if name != "box_scale":
+            assert _norm(cli[name].default) == expected, name
         field = http[name]
         default = field.default_factory() if field.default_factory else field.default  # type: ignore[call-arg]
         assert _norm(default) == expected, name

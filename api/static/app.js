@@ -91,6 +91,7 @@ async function loadPlants() {
 function pickBench() {
   const p = bench[$("bench").value];
   for (const k of ["K", "L", "T", "zeta"]) $(k).value = p ? p[k] : "";
+  if (p) $("box_scale").value = "absolute"; // the paper's convention for its bench
 }
 
 function plantOfForm() {
@@ -119,6 +120,7 @@ async function submitDesign(event) {
     samples: Number($("samples").value),
     seed: Number($("seed").value),
     preset: $("preset").value,
+    box_scale: $("box_scale").value,
     pole_types: checked("pole"),
     kp_from: checked("kp"),
   };
@@ -177,6 +179,7 @@ async function identifyCsv() {
     $("bench").value = "";
     for (const k of ["K", "L", "T", "zeta"]) $(k).value = p[k];
     identified = { plant: p, sample_interval: doc.sample_interval };
+    $("box_scale").value = "plant"; // an identified plant is sampled at its own time scale
     const names = { dc_gain: "dc gain", L: "delay L", tau1: "lag tau1", tau2: "lag tau2", T: "T", zeta: "ζ" };
     const rows = Object.entries(doc.parameters).map(([k, v]) =>
       el("tr", {}, el("td", {}, names[k] || k), el("td", {}, fmt(v)),

@@ -9,7 +9,14 @@ import sys
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any, NoReturn
 
-from ..choices import DEFAULT_KP_FROM, FORMULAS, POLE_TYPES, PRESET_NAMES, STABILITY_MODES
+from ..choices import (
+    BOX_SCALES,
+    DEFAULT_KP_FROM,
+    FORMULAS,
+    POLE_TYPES,
+    PRESET_NAMES,
+    STABILITY_MODES,
+)
 from ..exceptions import OptionError
 from ..plants.plant import SOPTD, test_bench
 from ..tuning.pipeline.config import METHOD_OPTIONS
@@ -256,6 +263,13 @@ def add_design_arguments(d: argparse.ArgumentParser) -> None:
         )
     add_method_arguments(g)
     g.add_argument(
+        "--box-scale",
+        choices=BOX_SCALES,
+        default=None,
+        help="omega_cl in rad/s (absolute) or in units of 1/tau_s, the plant's time scale "
+        "(plant); default plant for --model, absolute otherwise",
+    )
+    g.add_argument(
         "--stability",
         choices=STABILITY_MODES,
         default="pade",
@@ -312,13 +326,27 @@ def space_from_args(args: argparse.Namespace) -> DesignSpace:
         raise UsageError.of(exc) from None
 
 
-def design_options(args: argparse.Namespace) -> dict[str, Any]:
+def design_options(args: argparse.Namespace, plant: SOPTD | None = None) -> dict[str, Any]:
     """The keyword arguments of :func:`pidpole_core.design` the design arguments give: the
     box, the method's options (:data:`~pidpole_core.tuning.pipeline.config.METHOD_OPTIONS`, one
-    flag each) and how to run it."""
+    flag each) and how to run it. ``--box-scale`` defaults to ``plant`` for an identified model
+    (``--model``) and to ``absolute`` (the paper's convention) otherwise; an absolute box on a
+    plant whose time scale is far from 1 s is said on stderr."""
+    options = {name: getattr(args, name) for name in METHOD_OPTIONS}
+    if options["box_scale"] is None:
+        options["box_scale"] = "plant" if getattr(args, "model", None) else "absolute"
+    if plant is not None and options["box_scale"] == "absolute" and plant.L > 0:
+        tau = (plant.L + 2.0 * plant.zeta * plant.T) ** (2.0 / 3.0) * plant.L ** (1.0 / 3.0)
+        if not 0.1 <= tau <= 10.0:
+            print(
+                f"pidpole: note: the plant's time scale is {tau:.4g} s, far from 1 s: the "
+                "box's omega_cl is in rad/s and may keep few samples; --box-scale plant "
+                "samples it in units of 1/time scale",
+                file=sys.stderr,
+            )
     return {
         "space": space_from_args(args),
-        **{name: getattr(args, name) for name in METHOD_OPTIONS},
+        **options,
         "shards": args.shards,
         "threads": args.threads,
     }

@@ -103,7 +103,7 @@ def run_design(args: argparse.Namespace, plant: SOPTD) -> DesignResult:
     """The design the arguments ask for, with a progress bar over the sampled blocks."""
     from ..tuning.pipeline import design
 
-    options = design_options(args)
+    options = design_options(args, plant)
     bars = [progress_bar(args, "sampling", "block")]
     steps = 1 + 2 * len(args.pole_types)
 
@@ -133,7 +133,13 @@ def format_design(result: DesignResult) -> str:
     lines = [
         f"plant   {cfg.plant}",
         f"box     m {list(cfg.space.m)}  zeta_cl {list(cfg.space.zeta_cl)}  "
-        f"omega_cl {list(cfg.space.omega_cl)}",
+        f"omega_cl {list(cfg.space.omega_cl)}"
+        + (
+            f" x 1/tau_s (plant scale, tau_s = {cfg.time_scale:.4g} s: omega_cl "
+            f"[{cfg.box.omega_cl[0]:.4g}, {cfg.box.omega_cl[1]:.4g}] rad/s)"
+            if cfg.box_scale == "plant"
+            else ""
+        ),
         f"samples {cfg.samples}  seed {cfg.seed}  Padé order {cfg.pade_order}  "
         f"formulas {cfg.formulas}",
         *(

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from ..._types import DesignKey, Document
-from ...choices import DEFAULT_KP_FROM, FORMULAS, POLE_TYPES, STABILITY_MODES
+from ...choices import BOX_SCALES, DEFAULT_KP_FROM, FORMULAS, POLE_TYPES, STABILITY_MODES
 from ...exceptions import OptionError
 from ...plants.plant import SOPTD
 from ..matching import kp_expressions
@@ -47,6 +47,8 @@ class DesignConfig:
     #: keep only samples whose loop with the true delay has Ms <= max_ms (and Pm >= min_pm)
     max_ms: float | None = None
     min_pm: float | None = None
+    #: "plant": omega_cl is in units of 1/tau, tau the plant's time scale (:attr:`time_scale`)
+    box_scale: str = "absolute"
     #: seed of the clustering (not in the document: it does not change the design's counts)
     random_state: int = 0
 
@@ -90,6 +92,10 @@ class DesignConfig:
             raise OptionError(
                 "stability", f"must be one of {', '.join(STABILITY_MODES)}; got {self.stability!r}"
             )
+        if self.box_scale not in BOX_SCALES:
+            raise OptionError(
+                "box_scale", f"must be one of {', '.join(BOX_SCALES)}; got {self.box_scale!r}"
+            )
         if self.max_ms is not None:
             ms = float(self.max_ms)
             if not (math.isfinite(ms) and ms > 1.0):
@@ -100,6 +106,27 @@ class DesignConfig:
             if not (0.0 < pm < 180.0):
                 raise OptionError("min_pm", f"must lie in (0, 180) degrees, got {self.min_pm!r}")
             object.__setattr__(self, "min_pm", pm)
+
+    @property
+    def time_scale(self) -> float:
+        """The plant's time scale ``tau_s = tau^(2/3) L^(1/3)``, a weighted geometric mean of
+        the average residence time ``tau = L + 2 zeta T`` and the dead time ``L``
+        (docs/method.md §8: the residence time alone leaves lag-dominant plants without a
+        stable sample, the dead time alone slow lag-dominant ones)."""
+        tau = self.plant.L + 2.0 * self.plant.zeta * self.plant.T
+        return float(tau ** (2.0 / 3.0) * self.plant.L ** (1.0 / 3.0))
+
+    @property
+    def box(self) -> DesignSpace:
+        """The sampled box in absolute units: ``space``, or at plant scale ``space`` with
+        ``omega_cl`` divided by :attr:`time_scale` (m and zeta_cl have no unit)."""
+        if self.box_scale == "absolute":
+            return self.space
+        tau = self.time_scale
+        lo, hi = self.space.omega_cl
+        return DesignSpace(
+            m=self.space.m, zeta_cl=self.space.zeta_cl, omega_cl=(lo / tau, hi / tau)
+        )
 
     @property
     def targets(self) -> bool:
@@ -116,6 +143,8 @@ class DesignConfig:
             "plant": self.plant.to_dict(),
             "design_space": self.space.to_dict(),
             **{name: _plain(getattr(self, name)) for name in _DOCUMENT_FIELDS},
+            # the box as sampled, in rad/s (the same as design_space at absolute scale)
+            "absolute_design_space": self.box.to_dict(),
         }
 
     def to_record(self) -> Document:

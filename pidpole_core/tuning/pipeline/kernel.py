@@ -150,7 +150,7 @@ def _sample_block(
 ) -> tuple[dict[DesignKey, BoolArray], dict[DesignKey, IntArray], dict[DesignKey, FloatArray]]:
     """One block: every design's stable mask, stable positions and gain sums (the chunks'
     sums added in chunk order)."""
-    specs = block_samples(config.space, config.seed, block, config.samples)
+    specs = block_samples(config.box, config.seed, block, config.samples)
     size = specs.shape[1]
     stable = {key: np.empty(size, dtype=bool) for key in config.designs}
     at: dict[DesignKey, list[IntArray]] = {key: [] for key in config.designs}

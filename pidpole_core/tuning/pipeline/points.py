@@ -35,7 +35,7 @@ def _block_points(
         }
         if not any(u.any() for u in unpacked.values()):
             continue
-        specs = block_samples(config.space, config.seed, block, config.samples)
+        specs = block_samples(config.box, config.seed, block, config.samples)
         for (pt, kf), mask in unpacked.items():
             if mask.any():
                 sel = specs[:, mask]

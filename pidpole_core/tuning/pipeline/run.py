@@ -89,6 +89,7 @@ def design(
     stability: str = "pade",
     max_ms: float | None = None,
     min_pm: float | None = None,
+    box_scale: str = "absolute",
     progress: Callable[[int, int], None] | None = None,
     threads: int = 1,
     stage: Callable[[str], None] | None = None,
@@ -122,6 +123,12 @@ def design(
         has a peak sensitivity ``Ms <= max_ms`` and a phase margin ``Pm >= min_pm`` degrees
         (docs/method.md §19). The robust controller is the centroid of the kept set, or the
         kept point nearest it when the centroid misses a target (``robust_source``).
+    box_scale : {"absolute", "plant"}
+        The unit of the box's ``omega_cl``: rad/s (default, the paper's convention), or
+        ``1/tau_s`` with ``tau_s`` the plant's time scale
+        (:attr:`~pidpole_core.tuning.pipeline.config.DesignConfig.time_scale`), which makes
+        the design time-stretch invariant (a plant ``a`` times slower gets the same stable
+        counts and the gains ``Kp, Ki / a, Kd a``; docs/method.md §8).
     progress : callable, optional
         ``progress(blocks_done, blocks_total)`` after each block.
     stage : callable, optional
