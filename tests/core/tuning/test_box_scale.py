@@ -5,6 +5,8 @@ unchanged; the gains of the same closed loop are Kp, Ki / a, Kd a)."""
 
 from __future__ import annotations
 
+from typing import Any
+
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -27,7 +29,11 @@ def test_a_stretched_plant_gets_the_same_design_stretched(L, T, zeta, gain, a, s
     g = SOPTD(gain / T**2, L, T, zeta)
     stretched = SOPTD(g.K / a**2, a * L, a * T, zeta)
     assert stretched.dc_gain == pytest.approx(g.dc_gain, rel=1e-12)
-    opts = {"preset": "published", "box_scale": "plant", "pole_types": ["real", "mixed"]}
+    opts: dict[str, Any] = {
+        "preset": "published",
+        "box_scale": "plant",
+        "pole_types": ["real", "mixed"],
+    }
     one, other = design(g, 6000, seed, **opts), design(stretched, 6000, seed, **opts)
     assert one.counts == other.counts
     for pt in ("real", "mixed"):
