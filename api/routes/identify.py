@@ -13,7 +13,7 @@ from starlette.concurrency import run_in_threadpool
 from pidpole_core.choices import STRUCTURES
 from pidpole_core.exceptions import DataError, OptionError
 from pidpole_core.plants.identification import identify
-from pidpole_core.plants.logs import parse_log
+from pidpole_core.plants.logs import decode, parse_log
 from pidpole_core.serialize import jsonable
 
 from ..answers import invalid, unprocessable
@@ -77,13 +77,14 @@ async def identify_model(
     kind = request.headers.get("content-type", "").split(";")[0].strip().lower()
     limit = settings.max_identify_rows
     if kind == "text/csv":
-        text = raw.decode("utf-8-sig", errors="replace")
+        text = decode(raw)
         if len(text.splitlines()) > limit + 1:  # rows however the lines end
             raise HTTPException(status.HTTP_413_CONTENT_TOO_LARGE, f"at most {limit} rows")
         if structure not in STRUCTURES:
             raise unprocessable(("query", "structure"), f"choose one of {', '.join(STRUCTURES)}")
         try:
-            log = parse_log(
+            log = await run_in_threadpool(
+                parse_log,
                 text,
                 time=time,
                 input=input,

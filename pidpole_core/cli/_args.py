@@ -89,15 +89,24 @@ def plant_from_args(args: argparse.Namespace) -> SOPTD:
     from ..plants.delay_floor import floor_delay
 
     plant, sample_interval = _given_plant(args)
+    min_delay = getattr(args, "min_delay", None)
+    model = getattr(args, "model", None)
     try:
-        plant, notes = floor_delay(plant, sample_interval, getattr(args, "min_delay", None))
+        plant, notes = floor_delay(plant, sample_interval, min_delay)
     except OptionError as exc:
-        if exc.option == "min_delay" and not plant.L > 0:
+        # the plant has no delay and nothing floors it: say where the zero came from
+        if exc.option == "min_delay" and min_delay is None:
+            if model:
+                raise UsageError(
+                    f"--model {model}: the model has no delay (L = 0) and no sample_interval; "
+                    "dominant pole placement needs a dead time: give --min-delay L"
+                ) from None
             raise UsageError(
-                "--L must be > 0 (dominant pole placement needs a dead time), got "
-                f"{plant.L}; or give --min-delay L to design for a delay"
+                "--L must be > 0 (dominant pole placement needs a dead time), got 0.0; or "
+                "give --min-delay L to design for a delay"
             ) from None
-        raise UsageError.of(exc) from None
+        context = f"--model {model}: " if model and exc.option == "sample_interval" else ""
+        raise UsageError.of(exc, context) from None
     for note in notes:
         print(f"pidpole: note: {note}".replace("(min_delay", "(--min-delay"), file=sys.stderr)
     args.plant_notes = notes

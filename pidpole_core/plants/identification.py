@@ -709,6 +709,11 @@ def _warnings(
         )
     elif L >= 0.999 * L_max:
         out.append("delay at its bound: L is as long as the record allows")
+    if chosen.structure == "underdamped" and params["zeta"] >= 0.998:
+        out.append(
+            "zeta at its bound (0.999): the data fit a critically damped pair; the two real "
+            "lags (structure overdamped) describe it without a bound"
+        )
     for name in names:
         se, v = stderr.get(name), abs(params[name])
         if se is not None and v > 0 and se / v > POORLY_DETERMINED:

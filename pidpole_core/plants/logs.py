@@ -35,7 +35,7 @@ from .._text import short
 from ..choices import LOG_DELIMITERS, LOG_TIME_UNITS
 from ..exceptions import DataError, OptionError
 
-__all__ = ["Log", "parse_log", "read_log"]
+__all__ = ["Log", "decode", "parse_log", "read_log"]
 
 #: seconds per unit of a numeric time column
 SECONDS = dict(zip(LOG_TIME_UNITS, (1.0, 1e-3, 60.0, 3600.0), strict=True))
@@ -52,8 +52,8 @@ _INNER_SPACE = re.compile(r"\S\s+\S")
 
 @dataclass(frozen=True)
 class Log:
-    """A step test as read from a log: ``t`` (seconds from the first row, increasing), ``u``
-    and ``y``, one row per instant.
+    """A step test as read from a log: ``t`` (seconds, increasing; date-times from the first
+    row), ``u`` and ``y``, one row per instant.
 
     ``initial_input`` is the input before the record when the record starts with a logged step
     (two rows at its first instant), else ``None``; ``sample_interval`` the median spacing of
@@ -78,9 +78,19 @@ class Log:
 
 def read_log(path: str | Path, **options: Any) -> Log:
     """The log in the file at ``path``; ``options`` are :func:`parse_log`'s."""
-    with open(path, encoding="utf-8-sig", errors="replace", newline="") as fh:
-        text = fh.read()
-    return parse_log(text, **options)
+    with open(path, "rb") as fh:
+        return parse_log(decode(fh.read()), **options)
+
+
+def decode(raw: bytes) -> str:
+    """A log's text: UTF-16 by its byte-order mark, UTF-8 (with or without one), else
+    Windows-1252 (what Excel writes on a western-European system)."""
+    if raw.startswith((b"\xff\xfe", b"\xfe\xff")):
+        return raw.decode("utf-16")
+    try:
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError:
+        return raw.decode("cp1252", errors="replace")
 
 
 def parse_log(
@@ -129,13 +139,10 @@ def parse_log(
         raise OptionError(
             "time_unit", f"must be one of {', '.join(LOG_TIME_UNITS)}; got {short(time_unit)}"
         )
-    numbered = [
-        (i, line)
-        for i, line in enumerate(text.splitlines(), start=1)
-        if line.strip() and not line.lstrip().startswith("#")
-    ]
+    all_lines = list(enumerate(text.splitlines(), start=1))
+    numbered = [(i, line) for i, line in all_lines if line.strip() and not _comment(line)]
     if not numbered:
-        raise DataError("time", "the log is empty")
+        raise ValueError("the log is empty")
     if delimiter is None:
         delimiter = _detect_delimiter([line for _, line in numbered[: _SNIFF_LINES + 1]])
     if decimal is None:
@@ -143,21 +150,32 @@ def parse_log(
     elif decimal == "," and delimiter == ",":
         raise OptionError("decimal", "',' needs another delimiter than ','")
     rows = [(i, _split(line, delimiter)) for i, line in numbered]
-    header = any(not _is_value(cell, decimal) for cell in rows[0][1])
+    notes: list[str] = []
+    # a header row has a cell that is not a value (empty cells, as a trailing delimiter
+    # leaves, are neither)
+    header = any(c.strip() and not _is_value(c, decimal) for c in rows[0][1])
+    if not header and len(rows) > 2 and _column_labels(rows[0][1]):
+        header = True  # pandas' and numpy's default labels 0, 1, 2 (or 1, 2, 3)
+        notes.append(f"line {rows[0][0]} ({', '.join(rows[0][1])}) reads as column labels")
     names = [c.strip() for c in rows[0][1]] if header else []
     if header:
         rows = rows[1:]
+    else:  # numpy's savetxt writes its header as a comment: "# time input output"
+        names = _comment_header(all_lines, numbered[0][0], delimiter, len(rows[0][1]))
+        header = bool(names)
+        if header:
+            notes.append("the header is the comment line before the data")
     if not rows:
-        raise DataError("time", "the log has a header row and no data")
+        raise ValueError("the log has a header row and no data")
     width = max(len(cells) for _, cells in rows)
-    notes: list[str] = []
     specs = {"time": time, "input": input, "output": output}
     if not header and (time, input, output) == ("t", "u", "y"):
         specs = {"time": 1, "input": 2, "output": 3}
         notes.append("no header row: time, input and output are columns 1, 2 and 3")
     index = {role: _column(role, spec, names, width) for role, spec in specs.items()}
     label = {
-        role: (names[j] if header and names[j] else f"column {j + 1}") for role, j in index.items()
+        role: (names[j] if j < len(names) and names[j] else f"column {j + 1}")
+        for role, j in index.items()
     }
 
     lines = np.array([i for i, _ in rows])
@@ -200,6 +218,33 @@ def parse_log(
         time_unit=time_unit,
         notes=notes,
     )
+
+
+def _comment(line: str) -> bool:
+    return line.lstrip().startswith("#")
+
+
+def _column_labels(cells: Sequence[str]) -> bool:
+    """Cells that are the labels 0, 1, 2, ... or 1, 2, 3, ... (a data frame's default)."""
+    text = [c.strip() for c in cells]
+    if not all(c.isdigit() for c in text):
+        return False
+    values = [int(c) for c in text]
+    return len(values) >= 3 and values in (
+        list(range(len(values))),
+        list(range(1, len(values) + 1)),
+    )
+
+
+def _comment_header(
+    lines: Sequence[tuple[int, str]], first_data: int, delimiter: str | None, width: int
+) -> list[str]:
+    """The names of a comment line just before the data, when it has one name per column."""
+    before = [line for i, line in lines if i < first_data and line.strip()]
+    if not before or not _comment(before[-1]):
+        return []
+    names = [c.strip() for c in _split(before[-1].lstrip()[1:].strip(), delimiter)]
+    return names if len(names) == width and all(names) else []
 
 
 def _split(line: str, delimiter: str | None) -> list[str]:
@@ -286,6 +331,11 @@ def _column(role: str, spec: str | int, names: list[str], width: int) -> int:
     ):
         if len(candidates) == 1:
             return candidates[0]
+        if len(candidates) > 1:
+            numbers = ", ".join(str(j + 1) for j in candidates)
+            raise DataError(
+                role, f"{short(text)} names {len(candidates)} columns ({numbers}): give its number"
+            )
     listed = ", ".join(short(n) if n else "''" for n in names[:20]) + (
         ", ..." if len(names) > 20 else ""
     )
@@ -309,7 +359,14 @@ def _numbers(
         cell = _cell(row, j, role, label)
         value = _as_number(cell, decimal)
         if value is None or not math.isfinite(value):
-            raise DataError(role, f"{label}, line {row[0]}: {short(cell)} is not a finite number")
+            hint = ""
+            if decimal == "." and _COMMA_NUMBER.fullmatch(cell.strip()):
+                hint = " (the decimal mark was taken as '.': give the decimal option ',')"
+            elif decimal == "," and "." in cell:
+                hint = " (the decimal mark was taken as ','; a '.' in a number is not read)"
+            raise DataError(
+                role, f"{label}, line {row[0]}: {short(cell)} is not a finite number{hint}"
+            )
         out[k] = value
     return out
 

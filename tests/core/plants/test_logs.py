@@ -273,3 +273,55 @@ def test_the_gunt_lab_log_loads_without_editing():
     assert res.stderr["dc_gain"] / res.dc_gain < 0.01
     se_L = res.stderr["L"]
     assert se_L is not None and math.isfinite(se_L) and res.ci95["L"][0] > 0
+
+
+# -- found by an independent review: layouts that were misread ------------------------------
+
+
+def test_a_data_frames_default_labels_are_a_header_not_a_step():
+    # pandas' DataFrame(arr).to_csv(index=False) writes "0,1,2" above the data
+    t, u, y = record()
+    text = "0,1,2\n" + write(t, u, y, header=None)
+    log = parse_log(text, time=1, input=2, output=3)
+    assert log.header and log.initial_input is None and log.t.tolist() == t.tolist()
+    assert any("column labels" in n for n in log.notes)
+
+
+def test_a_trailing_delimiter_does_not_make_the_first_row_a_header():
+    t, u, y = record()
+    text = "".join(line + ",\n" for line in write(t, u, y, header=None).splitlines())
+    log = parse_log(text)
+    assert not log.header and log.t.tolist() == t.tolist()
+
+
+def test_a_column_number_past_a_short_header_is_read():
+    log = parse_log("t,u\n" + "".join(f"{k},{k % 2},{k * 0.5},7\n" for k in range(12)), output=3)
+    assert log.columns["output"] == "column 3" and log.y[2] == 1.0
+
+
+def test_a_comment_line_before_the_data_is_the_header():
+    t, u, y = record()
+    text = "# time CV PV\n" + write(t, u, y, sep=" ", header=None)
+    log = parse_log(text, time="time", input="CV", output="PV")
+    assert log.header and log.t.tolist() == t.tolist()
+
+
+def test_other_encodings_are_read(tmp_path):
+    t, u, y = record()
+    text = write(t, u, y, sep=";", decimal=",", header=("Zeit", "Stellgröße", "Temp °C"))
+    for encoding in ("cp1252", "utf-16"):
+        path = tmp_path / f"log-{encoding}.csv"
+        path.write_bytes(text.encode(encoding))
+        log = read_log(path, time="Zeit", input="Stellgröße", output="Temp °C")
+        assert log.u.tolist() == u.tolist(), encoding
+
+
+def test_a_name_of_two_columns_asks_for_a_number():
+    with pytest.raises(DataError, match="'u' names 2 columns \\(2, 3\\): give its number"):
+        parse_log("t,u,u,y\n0,1,2,3\n", input="u")
+
+
+def test_a_decimal_comma_that_was_not_detected_is_named():
+    rows = [f"{k};{1 if k > 3 else 0};20" for k in range(60)] + ["60;1;20,5"]
+    with pytest.raises(DataError, match=r"decimal mark was taken as '\.'"):
+        parse_log("t;u;y\n" + "\n".join(rows) + "\n")
