@@ -56,11 +56,22 @@ def add_commands(sub: Any) -> None:
     r = sub.add_parser(
         "reduce",
         help="an SOPTD model of a higher-order plant (Skogestad's half rule)",
-        description="Reduce num(s)/den(s) e^{-delay s} (descending coefficients) to an SOPTD "
-        "model by the half rule (docs/method.md §17).",
+        description="Reduce num(s)/den(s) e^{-delay s} (descending coefficients), or a factored "
+        "plant gain prod(T0 s + 1)/prod(tau s + 1) e^{-delay s} (--lags, no root finding), to "
+        "an SOPTD model by the half rule (docs/method.md §17).",
     )
-    r.add_argument("--num", nargs="+", type=float, required=True, help="numerator coefficients")
-    r.add_argument("--den", nargs="+", type=float, required=True, help="denominator coefficients")
+    r.add_argument("--num", nargs="+", type=float, help="numerator coefficients")
+    r.add_argument("--den", nargs="+", type=float, help="denominator coefficients")
+    r.add_argument("--lags", nargs="+", type=float, metavar="TAU", help="the lags' time constants")
+    r.add_argument(
+        "--lead-zeros",
+        nargs="+",
+        type=float,
+        default=[],
+        metavar="T0",
+        help="with --lags: the zeros' time constants (negative: right half-plane)",
+    )
+    r.add_argument("--gain", type=float, default=1.0, help="with --lags: the dc gain (1)")
     r.add_argument("--delay", type=float, default=0.0, help="the plant's dead time (0)")
     add_output_arguments(r)
     r.set_defaults(func=cmd_reduce)
@@ -224,12 +235,24 @@ def cmd_identify(args: argparse.Namespace) -> int:
 
 
 def cmd_reduce(args: argparse.Namespace) -> int:
-    if not all(math.isfinite(v) for v in (*args.num, *args.den)):
-        raise UsageError("--num and --den must be finite numbers")
-    try:
-        res = half_rule((args.num, args.den), args.delay)
-    except ValueError as exc:
-        raise UsageError.of(exc) from None
+    from ..plants.halfrule import half_rule_of_lags
+
+    if args.lags is not None:
+        if args.num is not None or args.den is not None:
+            raise UsageError("give the plant as --num/--den or as --lags, not both")
+        try:
+            res = half_rule_of_lags(args.gain, args.lags, args.lead_zeros, args.delay)
+        except ValueError as exc:
+            raise UsageError.of(exc) from None
+    else:
+        if args.num is None or args.den is None:
+            raise UsageError("give the plant as --num and --den, or as --lags")
+        if not all(math.isfinite(v) for v in (*args.num, *args.den)):
+            raise UsageError("--num and --den must be finite numbers")
+        try:
+            res = half_rule((args.num, args.den), args.delay)
+        except ValueError as exc:
+            raise UsageError.of(exc) from None
     if args.json:
         print_json(res.to_dict())
         return 0

@@ -26,7 +26,7 @@ import numpy as np
 from ..exceptions import OptionError
 from .plant import SOPTD
 
-__all__ = ["HalfRule", "half_rule"]
+__all__ = ["HalfRule", "clustered_roots", "half_rule", "half_rule_of_lags"]
 
 
 @dataclass(frozen=True)
@@ -62,6 +62,74 @@ def _coefficients(sys: Any) -> tuple[np.ndarray, np.ndarray]:
     return np.atleast_1d(np.asarray(num, float)), np.atleast_1d(np.asarray(den, float))
 
 
+def clustered_roots(coefficients: Any) -> np.ndarray:
+    """The roots of a polynomial (descending coefficients), a repeated root given at its
+    cluster's mean as often as it repeats.
+
+    A root of multiplicity ``m`` comes back from a root finder split into ``m`` roots about
+    ``eps^(1/m)`` of its size apart (1/(s+1)^6: pairs ~2e-3 off the real axis); roots that lie
+    that close to each other, for the size of the cluster they form, agree to the root
+    finder's accuracy and are one root.
+
+    Examples
+    --------
+    >>> r = clustered_roots(np.poly([-1.0] * 6))
+    >>> bool(np.allclose(r, -1.0, atol=1e-12)), bool(np.all(r.imag == 0))
+    (True, True)
+    """
+    remaining = [complex(r) for r in np.roots(np.asarray(coefficients, float))]
+    eps = float(np.finfo(float).eps)
+    out: list[complex] = []
+    while remaining:
+        p = remaining[0]
+        size = max(abs(p), 1e-300)
+        by_distance = sorted(remaining, key=lambda q: abs(q - p))
+        cluster = [p]
+        for k in range(len(remaining), 1, -1):
+            # the k roots nearest p, if all lie within the spread of a k-fold root
+            near = by_distance[:k]
+            if max(abs(q - p) for q in near) <= 20.0 * eps ** (1.0 / k) * size:
+                cluster = near
+                break
+        for q in cluster:
+            remaining.remove(q)
+        centre = complex(np.mean(cluster))
+        if len(cluster) > 1 and abs(centre.imag) <= 20.0 * eps ** (1.0 / len(cluster)) * size:
+            centre = complex(centre.real, 0.0)  # a repeated real root
+        out += [centre] * len(cluster)
+    return np.array(out)
+
+
+def half_rule_of_lags(
+    gain: float,
+    lags: Any,
+    lead_zeros: Any = (),
+    delay: float = 0.0,
+) -> HalfRule:
+    """The half rule of a factored plant ``gain prod(T0 s + 1) / prod(tau s + 1) e^{-delay s}``:
+    ``lags`` the time constants ``tau`` (any order, repeats allowed), ``lead_zeros`` the zeros'
+    ``T0`` (negative for a right-half-plane zero); no root finding.
+
+    Examples
+    --------
+    >>> r = half_rule_of_lags(1.0, [1.0] * 6)   # 1/(s+1)^6
+    >>> r.lags, r.delay
+    ([1.0, 1.5], 3.5)
+    """
+    gain, delay = float(gain), float(delay)
+    if not (math.isfinite(gain) and gain != 0):
+        raise OptionError("gain", "must be a finite non-zero number")
+    if not (math.isfinite(delay) and delay >= 0):
+        raise OptionError("delay", "must be a finite number >= 0")
+    taus = [float(v) for v in np.atleast_1d(np.asarray(lags, float))]
+    if not taus or not all(math.isfinite(v) and v > 0 for v in taus):
+        raise OptionError("lags", "must be time constants > 0")
+    zeros_t0 = [float(v) for v in np.atleast_1d(np.asarray(lead_zeros, float))]
+    if not all(math.isfinite(v) and v != 0 for v in zeros_t0):
+        raise OptionError("lead_zeros", "must be finite non-zero time constants")
+    return _reduce(gain, sorted(taus, reverse=True), [], zeros_t0, delay)
+
+
 def half_rule(sys: Any, delay: float = 0.0) -> HalfRule:
     """The SOPTD model of ``sys`` (a python-control ``TransferFunction`` or descending
     ``(num, den)``) with dead time ``delay``, by the half rule.
@@ -87,21 +155,32 @@ def half_rule(sys: Any, delay: float = 0.0) -> HalfRule:
     k = float(num[-1] / den[-1])
     if k == 0:
         raise ValueError("the plant has a zero at s = 0 (no steady-state gain)")
-    poles, zeros = np.roots(den), np.roots(num) if num.size > 1 else np.array([])
+    # repeated roots come back split by ~eps^(1/m): clustered, they are one root again
+    poles = clustered_roots(den)
+    zeros = clustered_roots(num) if num.size > 1 else np.array([])
     if np.any(poles.real >= 0):
         raise ValueError("the half rule needs a stable plant (every pole in the left half-plane)")
-    # repeated roots come back from np.roots split by ~eps^(1/m): treat as real what is
-    # real to 1e-3 (a pair that close to critical damping is two equal lags anyway)
+    # a pair this close to critical damping is two equal lags anyway
     tol = 1e-3
     real = [float(-1.0 / p.real) for p in poles if abs(p.imag) <= tol * abs(p)]
-    pairs = [p for p in poles if p.imag > tol * abs(p)]
-    steps = []
-    theta = delay
-    lags = sorted(real, reverse=True)
+    pairs = [complex(p) for p in poles if p.imag > tol * abs(p)]
+    t0s = []
     for z in zeros:
         if abs(z.imag) > tol * abs(z):
             raise ValueError("complex zeros are outside the half rule")
-        T0 = float(-1.0 / z.real)  # zero (T0 s + 1); T0 < 0 is a right-half-plane zero
+        t0s.append(float(-1.0 / z.real))  # zero (T0 s + 1); T0 < 0 is a right-half-plane zero
+    return _reduce(k, sorted(real, reverse=True), pairs, t0s, delay)
+
+
+def _reduce(
+    k: float, lags: list[float], pairs: list[complex], zeros_t0: list[float], delay: float
+) -> HalfRule:
+    """The rule on a factored plant: real ``lags`` (descending), complex pole ``pairs``, the
+    zeros' time constants and the delay."""
+    steps = []
+    theta = delay
+    lags = list(lags)
+    for T0 in zeros_t0:
         if T0 < 0:
             theta += -T0
             steps.append(f"RHP zero (-{-T0:.6g}s+1): +{-T0:.6g} to the delay")

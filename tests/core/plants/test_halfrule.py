@@ -1,0 +1,62 @@
+"""The half rule on repeated and near-repeated real poles, and on a factored plant
+(:func:`half_rule_of_lags`, no root finding). References: Skogestad's rule worked by hand for
+1/(s+1)^n (tau1 = 1, tau2 = 1 + 1/2, theta = 1/2 + (n - 3)), his Example E4 (J. Process
+Control 13, 2003: tau1 = 2, tau2 = 1.2, theta = 0.77), and the factored form of the same
+plants."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from pidpole_core.plants.halfrule import clustered_roots, half_rule, half_rule_of_lags
+
+
+@pytest.mark.parametrize("n", range(2, 11))
+def test_repeated_poles_up_to_ten(n):
+    by_hand = ([1.0, 1.0], 0.0) if n == 2 else ([1.0, 1.5], 0.5 + (n - 3))
+    r = half_rule(([1.0], np.poly([-1.0] * n)))
+    assert r.lags == pytest.approx(by_hand[0], abs=1e-9)
+    assert r.delay == pytest.approx(by_hand[1], abs=1e-9)
+    assert r.plant.dc_gain == pytest.approx(1.0, rel=1e-9)
+    factored = half_rule_of_lags(1.0, [1.0] * n)
+    assert factored.lags == by_hand[0] and factored.delay == pytest.approx(by_hand[1])
+
+
+def test_the_astrom_hagglund_batch_of_four_lags():
+    # 1/((1+s)(1+a s)(1+a^2 s)(1+a^3 s)), a = 0.1, 0.2, 0.5, 1 (the last: a fourfold pole)
+    for a in (0.1, 0.2, 0.5, 1.0):
+        taus = [1.0, a, a**2, a**3]
+        den = np.array([1.0])
+        for tau in taus:
+            den = np.polymul(den, [tau, 1.0])
+        from_poly, factored = half_rule(([1.0], den)), half_rule_of_lags(1.0, taus)
+        assert from_poly.lags == pytest.approx(factored.lags, rel=1e-8), a
+        assert from_poly.delay == pytest.approx(factored.delay, rel=1e-8, abs=1e-12), a
+
+
+def test_a_factored_plant_with_zeros_is_skogestads_example_e4():
+    # (-0.3s+1)(0.08s+1)/((2s+1)(s+1)(0.4s+1)(0.2s+1)(0.05s+1)^3)
+    r = half_rule_of_lags(1.0, [2.0, 1.0, 0.4, 0.2, 0.05, 0.05, 0.05], lead_zeros=[-0.3, 0.08])
+    assert r.lags == pytest.approx([2.0, 1.2]) and r.delay == pytest.approx(0.77)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    root=st.floats(0.01, 100.0),
+    multiplicity=st.integers(1, 8),
+    others=st.lists(st.floats(0.01, 100.0), max_size=3),
+)
+def test_clustered_roots_give_a_repeated_root_back(root, multiplicity, others):
+    # distinct roots at least 30 % apart from the repeated one and from each other
+    spaced = [root]
+    for q in others:
+        if all(abs(q - p) > 0.3 * max(q, p) for p in spaced):
+            spaced.append(q)
+    poles = [-root] * multiplicity + [-q for q in spaced[1:]]
+    got = sorted(clustered_roots(np.poly(poles)), key=lambda z: z.real)
+    assert all(z.imag == 0 for z in got)
+    want = sorted(poles)
+    assert np.allclose([z.real for z in got], want, rtol=1e-6)
