@@ -215,3 +215,14 @@ def test_convert_takes_the_same_options_everywhere():
     http = set(api_schemas.ConvertIn.model_fields) - {"gains"}
     cli = set(_dests(_command("convert"))) - {"gains", "json"}
     assert keywords == http == cli
+
+
+def test_the_log_readers_options_are_offered_by_the_command_and_the_route():
+    import inspect as _inspect
+
+    from pidpole.api.routes.identify import identify_model
+    from pidpole_core.plants.logs import READER_OPTIONS, parse_log
+
+    assert set(READER_OPTIONS) == _keywords(parse_log)
+    assert set(READER_OPTIONS) <= set(_dests(_command("identify")))
+    assert set(READER_OPTIONS) <= set(_inspect.signature(identify_model).parameters)

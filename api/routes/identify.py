@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 from typing import Annotated, Any
 
@@ -13,7 +14,7 @@ from starlette.concurrency import run_in_threadpool
 from pidpole_core.choices import STRUCTURES
 from pidpole_core.exceptions import DataError, OptionError
 from pidpole_core.plants.identification import identify
-from pidpole_core.plants.logs import decode, parse_log
+from pidpole_core.plants.logs import READER_OPTIONS, decode, parse_log
 from pidpole_core.serialize import jsonable
 
 from ..answers import invalid, unprocessable
@@ -83,16 +84,10 @@ async def identify_model(
         if structure not in STRUCTURES:
             raise unprocessable(("query", "structure"), f"choose one of {', '.join(STRUCTURES)}")
         try:
-            log = await run_in_threadpool(
-                parse_log,
-                text,
-                time=time,
-                input=input,
-                output=output,
-                delimiter=delimiter,
-                decimal=decimal,
-                time_unit=time_unit,
-            )
+            # the reader's options are this route's query parameters of the same names
+            values = (time, input, output, delimiter, decimal, time_unit)
+            options: dict[str, Any] = dict(zip(READER_OPTIONS, values, strict=True))
+            log = await run_in_threadpool(functools.partial(parse_log, text, **options))
         except OptionError as exc:
             raise unprocessable(("query", exc.option), str(exc)) from None
         except DataError as exc:

@@ -176,19 +176,11 @@ def _log_error(exc: ValueError, path: str, columns: dict[str, str]) -> UsageErro
 
 def cmd_identify(args: argparse.Namespace) -> int:
     from ..plants.identification import identify
-    from ..plants.logs import read_log
+    from ..plants.logs import READER_OPTIONS, read_log
 
     given = {"time": args.time, "input": args.input, "output": args.output}
     try:
-        log = read_log(
-            args.data,
-            time=args.time,
-            input=args.input,
-            output=args.output,
-            delimiter=args.delimiter,
-            decimal=args.decimal,
-            time_unit=args.time_unit,
-        )
+        log = read_log(args.data, **{name: getattr(args, name) for name in READER_OPTIONS})
     except OSError as exc:
         raise UsageError(f"{args.data}: {exc.strerror or exc}") from None
     except ValueError as exc:

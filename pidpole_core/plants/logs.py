@@ -35,7 +35,7 @@ from .._text import short
 from ..choices import LOG_DELIMITERS, LOG_TIME_UNITS
 from ..exceptions import DataError, OptionError
 
-__all__ = ["Log", "decode", "parse_log", "read_log"]
+__all__ = ["READER_OPTIONS", "Log", "decode", "parse_log", "read_log"]
 
 #: seconds per unit of a numeric time column
 SECONDS = dict(zip(LOG_TIME_UNITS, (1.0, 1e-3, 60.0, 3600.0), strict=True))
@@ -43,6 +43,9 @@ SECONDS = dict(zip(LOG_TIME_UNITS, (1.0, 1e-3, 60.0, 3600.0), strict=True))
 _DELIMITER = {",": ",", ";": ";", "tab": "\t", "whitespace": None}
 #: the roles of the three columns, in the order they are given
 ROLES = ("time", "input", "output")
+#: the reader's options (:func:`parse_log`'s keywords): the command line's flags and the
+#: HTTP route's query parameters of the same names
+READER_OPTIONS = (*ROLES, "delimiter", "decimal", "time_unit")
 #: data lines the delimiter and the decimal mark are detected on
 _SNIFF_LINES = 50
 _NUMBER = re.compile(r"[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?|[+-]?(inf|nan)", re.I)
