@@ -19,7 +19,7 @@ from ..choices import (
 )
 from ..exceptions import OptionError
 from ..plants.plant import SOPTD, test_bench
-from ..tuning.pipeline.config import METHOD_OPTIONS
+from ..tuning.pipeline.config import METHOD_OPTIONS, plant_time_scale
 from ..tuning.sampling import PRESETS, DesignSpace
 
 
@@ -345,7 +345,7 @@ def design_options(args: argparse.Namespace, plant: SOPTD | None = None) -> dict
     if options["box_scale"] is None:
         options["box_scale"] = "plant" if getattr(args, "model", None) else "absolute"
     if plant is not None and options["box_scale"] == "absolute" and plant.L > 0:
-        tau = (plant.L + 2.0 * plant.zeta * plant.T) ** (2.0 / 3.0) * plant.L ** (1.0 / 3.0)
+        tau = plant_time_scale(plant)
         if not 0.1 <= tau <= 10.0:
             print(
                 f"pidpole: note: the plant's time scale is {tau:.4g} s, far from 1 s: the "

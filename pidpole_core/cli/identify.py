@@ -166,11 +166,10 @@ def _log_error(exc: ValueError, path: str, columns: dict[str, str]) -> UsageErro
     if isinstance(exc, DataError):
         role = _SERIES_ROLES.get(exc.column, exc.column)
         if role in _ROLE_FLAGS:
-            name = columns.get(role)
-            head = f"{_ROLE_FLAGS[role]} {name}:" if name else _ROLE_FLAGS[role]
-            if exc.column in _SERIES_ROLES:
-                return UsageError(f"{path}: {head} {exc.problem}")
-            return UsageError(f"{path}: {_ROLE_FLAGS[role]} {exc.problem}")
+            flag = _ROLE_FLAGS[role]
+            if exc.column in _SERIES_ROLES:  # identify()'s t, u, y: the log's column by name
+                flag = f"{flag} {columns[role]}:"
+            return UsageError(f"{path}: {flag} {exc.problem}")
     return UsageError.of(exc, f"{path}: ")
 
 

@@ -16,7 +16,14 @@ from ...plants.plant import SOPTD
 from ..matching import kp_expressions
 from ..sampling import PRESETS, DesignSpace
 
-__all__ = ["DEFAULT_KP_FROM", "METHOD_OPTIONS", "POINT_COLUMNS", "STABILITY_MODES", "DesignConfig"]
+__all__ = [
+    "DEFAULT_KP_FROM",
+    "METHOD_OPTIONS",
+    "POINT_COLUMNS",
+    "STABILITY_MODES",
+    "DesignConfig",
+    "plant_time_scale",
+]
 
 #: Columns of a stable point.
 POINT_COLUMNS = ("m", "zeta_cl", "omega_cl", "Kp", "Ki", "Kd")
@@ -109,12 +116,8 @@ class DesignConfig:
 
     @property
     def time_scale(self) -> float:
-        """The plant's time scale ``tau_s = tau^(2/3) L^(1/3)``, a weighted geometric mean of
-        the average residence time ``tau = L + 2 zeta T`` and the dead time ``L``
-        (docs/method.md §8: the residence time alone leaves lag-dominant plants without a
-        stable sample, the dead time alone slow lag-dominant ones)."""
-        tau = self.plant.L + 2.0 * self.plant.zeta * self.plant.T
-        return float(tau ** (2.0 / 3.0) * self.plant.L ** (1.0 / 3.0))
+        """The plant's time scale (:func:`plant_time_scale`)."""
+        return plant_time_scale(self.plant)
 
     @property
     def box(self) -> DesignSpace:
@@ -165,6 +168,15 @@ class DesignConfig:
         space = d["design_space"] if "design_space" in d else d["space"]
         options = {name: d[name] for name in (*_DOCUMENT_FIELDS, "random_state") if name in d}
         return cls(plant=SOPTD.from_dict(d["plant"]), space=DesignSpace(**space), **options)
+
+
+def plant_time_scale(plant: SOPTD) -> float:
+    """The time scale ``tau_s = tau^(2/3) L^(1/3)`` of ``plant``, a weighted geometric mean of
+    the average residence time ``tau = L + 2 zeta T`` and the dead time ``L``
+    (docs/method.md §8: the residence time alone leaves lag-dominant plants without a stable
+    sample, the dead time alone slow lag-dominant ones)."""
+    tau = plant.L + 2.0 * plant.zeta * plant.T
+    return float(tau ** (2.0 / 3.0) * plant.L ** (1.0 / 3.0))
 
 
 #: the fields the design document states after the plant and the box, in their order
