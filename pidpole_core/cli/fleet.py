@@ -217,10 +217,12 @@ def format_fleet(doc: dict[str, Any], top: int = 20) -> str:
             lines.append(f"{d['loop']:<16} {'-':<12} {'':>10} {'':>9}   not tuned: {d['reason']}")
             continue
         st = c["standard"] or {}
+        rec = (d["recommended"] or {}).get("controller")
         lines.append(
             f"{d['loop']:<16} {m['structure']:<12} {fmt(m['dc_gain']):>10} "
             f"{fmt(m['plant']['L']):>9} {fmt(st.get('Kc')):>10} {fmt(st.get('Ti')):>9} "
             f"{fmt(st.get('Td')):>9} {fmt(c['measures']['Ms'])[:6]:>6}  {c['source']}"
+            + (f" (recommended: {rec})" if rec and rec != c["source"] else "")
         )
     if len(doc["loops"]) > 3 * top:
         lines.append(f"... {len(doc['loops']) - 3 * top} more loops (--csv or --json)")

@@ -189,17 +189,23 @@ def tune_loop(
     # the design's rules are on the half rule's first-order model; an FOPTD fit's own is better
     rules = res.classical if foptd is None else classical_controllers(mirror, foptd=foptd)
     robust = recommend(res.robust, {}, max_ms=opts["max_ms"])
+    overall = recommend(res.robust, rules, max_ms=opts["max_ms"])
     chosen = robust
-    if robust.get("controller") is None:
-        # no robust design is implementable here (the method's limit on delay-dominant
-        # plants): the controller the design recommends among the rules, said so
-        chosen = recommend(res.robust, rules, max_ms=opts["max_ms"])
+    if robust.get("controller") is None or not robust["meets_target"]:
+        # no robust design is implementable and within the Ms target (the method's limit on
+        # delay- and lag-dominant plants): the controller §20 recommends among the robust
+        # designs and the rules, said so
+        chosen = overall
         if chosen.get("controller") is None:
             return _untuned(doc, "no_controller", chosen["reason"])
-        doc["warnings"].append(
-            f"no robust design is implementable for this loop ({robust['reason']}): the "
-            f"controller is the rule {chosen['controller']}"
-        )
+        if chosen["controller"] != robust.get("controller"):
+            why = (
+                f"no robust design is implementable ({robust['reason']})"
+                if robust.get("controller") is None
+                else f"no robust design meets Ms <= {robust['target']['Ms']:g} (the best, "
+                f"{robust['controller']}, has Ms {robust['Ms']:.3g})"
+            )
+            doc["warnings"].append(f"{why}: the controller is {chosen['controller']}, §20's choice")
     g = chosen["gains"]
     gains = (sign * float(g["Kp"]), sign * float(g["Ki"]), sign * float(g["Kd"]))
     name = chosen["controller"]
@@ -214,7 +220,6 @@ def tune_loop(
         "measures": _of(row),
         "meets_target": chosen["meets_target"],
     }
-    overall = recommend(res.robust, rules, max_ms=opts["max_ms"])
     doc["recommended"] = {"controller": overall.get("controller"), "reason": overall["reason"]}
     for name in ("SIMC", "SIMC-PI"):
         rule = rules.get(name) or {}
@@ -409,8 +414,8 @@ def fleet(
 #: the columns of a fleet's CSV (:func:`fleet_rows`), one row per loop
 CSV_COLUMNS = (
     "loop", "tuned", "reason_code", "reason", "rank", "why", "n", "structure", "dc_gain", "L",
-    "T", "zeta", "nrmse", "controller", "action", "Kp", "Ki", "Kd", "Kc", "Ti", "Td", "Ms",
-    "Pm", "IAE_ld", "SIMC_Kp", "SIMC_Ki", "SIMC_Kd", "SIMC_Ms", "SIMC_IAE_ld", "current_Ms",
+    "T", "zeta", "nrmse", "controller", "recommended", "action", "Kp", "Ki", "Kd", "Kc", "Ti",
+    "Td", "Ms", "Pm", "IAE_ld", "SIMC_Kp", "SIMC_Ki", "SIMC_Kd", "SIMC_Ms", "SIMC_IAE_ld", "current_Ms",
     "current_IAE_ld", "certified", "warnings",
 )  # fmt: skip
 
@@ -434,6 +439,7 @@ def fleet_rows(doc: Mapping[str, Any]) -> list[dict[str, Any]]:
             "n": d["n"], "structure": m.get("structure"), "dc_gain": m.get("dc_gain"),
             "L": plant.get("L"), "T": plant.get("T"), "zeta": plant.get("zeta"),
             "nrmse": (m.get("fit") or {}).get("nrmse"), "controller": c.get("source"),
+            "recommended": (d.get("recommended") or {}).get("controller"),
             "action": c.get("action"), "Kp": g.get("Kp"), "Ki": g.get("Ki"), "Kd": g.get("Kd"),
             "Kc": st.get("Kc"), "Ti": st.get("Ti"), "Td": st.get("Td"), "Ms": me.get("Ms"),
             "Pm": me.get("Pm"), "IAE_ld": me.get("IAE_ld"), "SIMC_Kp": sg.get("Kp"),

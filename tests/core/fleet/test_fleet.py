@@ -18,6 +18,7 @@ from pidpole_core.exceptions import DataError
 from pidpole_core.fleet import fleet, read_folder, read_long
 from pidpole_core.fleet.synthetic import synthetic_fleet, write_long
 
+from ...helpers import external
 from ..cli._run import assert_usage_error, run
 
 OPTIONS = {"samples": 3000}
@@ -198,3 +199,27 @@ def test_a_windows_1252_byte_past_the_first_64_kib_and_a_spilled_form_feed(tmp_p
     spilled = list(read_long(io.StringIO(odd), loop="loop", spill_bytes=10))
     assert (held[0].error is None) == (spilled[0].error is None)
     assert held[0].error == spilled[0].error
+
+
+def _true_delay_ms(model, gains):
+    """Ms of the loop with the exact delay on a dense frequency grid: numpy alone, an
+    independent computation (no Padé, no pidpole measure)."""
+    p = model["plant"]
+    K, L, T, zeta = p["K"], p["L"], p["T"], p["zeta"]
+    w = np.logspace(-4, 3, 400_000)
+    s = 1j * w
+    G = K * np.exp(-L * s) / (s**2 + 2 * zeta * s / T + 1 / T**2)  # SOPTD's convention
+    C = gains["Kp"] + gains["Ki"] / s + gains["Kd"] * s
+    return float(np.max(1 / np.abs(1 + C * G)))
+
+
+def test_a_loop_no_robust_design_serves_gets_the_recommended_controller(tmp_path):
+    # the GUNT trainer's log: on its FOPTD model (L/T ~ 0.1) the dominant-pole designs keep
+    # Ms > 2; the loop's controller is then the one §20 recommends, within the target
+    (tmp_path / "gunt.txt").symlink_to(external("jeancahu_GUNT.txt"))
+    [loop] = fleet(read_folder(tmp_path), {"samples": 20000})["loops"]
+    c = loop["controller"]
+    assert c["source"] == loop["recommended"]["controller"]
+    assert c["meets_target"] and _true_delay_ms(loop["model"], c["gains"]) <= 2.0 + 1e-3
+    assert any("no robust design meets Ms <= 2" in w for w in loop["warnings"])
+    assert abs(c["measures"]["Ms"] - _true_delay_ms(loop["model"], c["gains"])) < 1e-3
