@@ -415,8 +415,8 @@ def fleet(
 CSV_COLUMNS = (
     "loop", "tuned", "reason_code", "reason", "rank", "why", "n", "structure", "dc_gain", "L",
     "T", "zeta", "nrmse", "controller", "recommended", "action", "Kp", "Ki", "Kd", "Kc", "Ti",
-    "Td", "Ms", "Pm", "IAE_ld", "SIMC_Kp", "SIMC_Ki", "SIMC_Kd", "SIMC_Ms", "SIMC_IAE_ld", "current_Ms",
-    "current_IAE_ld", "certified", "warnings",
+    "Td", "Ms", "Pm", "IAE_ld", "SIMC_Kp", "SIMC_Ki", "SIMC_Kd", "SIMC_Ms", "SIMC_IAE_ld",
+    "current_Ms", "current_IAE_ld", "certified", "warnings",
 )  # fmt: skip
 
 
