@@ -653,13 +653,13 @@ function fleetRow(d) {
   return {
     loop: d.loop, status: c ? "tuned" : d.reason_code, model: m.structure || "", dc_gain: m.dc_gain, L: p.L,
     Kc: st.Kc, Ti: st.Ti, Td: st.Td, Ms: me.Ms, IAE_ld: me.IAE_ld, SIMC_Ms: simc.Ms, SIMC_IAE_ld: simc.IAE_ld,
-    controller: c ? c.source : "",
+    controller: c ? c.source : "", recommended: (d.recommended && d.recommended.controller) || "",
   };
 }
 
 const FLEET_COLUMNS = [["loop", "loop"], ["status", "status"], ["model", "model"], ["dc_gain", "dc gain"], ["L", "L"],
   ["Kc", "Kc"], ["Ti", "Ti"], ["Td", "Td"], ["Ms", "Ms"], ["IAE_ld", "load IAE"], ["SIMC_Ms", "SIMC Ms"],
-  ["SIMC_IAE_ld", "SIMC load IAE"], ["controller", "controller"]];
+  ["SIMC_IAE_ld", "SIMC load IAE"], ["controller", "controller"], ["recommended", "recommended"]];
 
 function renderFleet(doc) {
   $("fleet-result").hidden = false;

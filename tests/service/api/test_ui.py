@@ -299,6 +299,10 @@ def test_a_fleet_submitted_from_the_page_is_a_sortable_table_of_its_loops(live, 
     assert [r.find_elements(By.TAG_NAME, "td")[0].text for r in rows] == [
         d["loop"] for d in doc["loops"]
     ]
+    # the last two columns: the loop's controller and the one §20 recommends, as the API's
+    assert [[c.text for c in r.find_elements(By.TAG_NAME, "td")[-2:]] for r in rows] == [
+        [d["controller"]["source"], d["recommended"]["controller"]] for d in doc["loops"]
+    ]
     # sorted by dc gain on a click of its heading, ascending; a second click descending
     heading = browser.find_element(By.CSS_SELECTOR, "#fleet-table th[data-key=dc_gain]")
     heading.click()
