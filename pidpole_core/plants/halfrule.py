@@ -5,8 +5,10 @@ with real lags ``tau_1 >= tau_2 >= ...`` (Skogestad, "Simple analytic rules for 
 and PID controller tuning", J. Process Control 13 (2003) 291-309):
 
 * a right-half-plane zero ``(-T s + 1)`` adds ``T`` to the delay (``e^{-T s}``);
-* a left-half-plane zero ``(T0 s + 1)`` cancels against the smallest lag ``tau0 >= T0``,
-  leaving the lag ``tau0 - T0``; a zero slower than every lag is outside the rule (error);
+* a left-half-plane zero ``(T0 s + 1)`` is taken with its neighbouring lag ``tau0`` (the
+  smallest lag ``>= T0``, else the largest) by his rules T1-T3, which depend on the model's
+  effective delay (docs/method.md §17): ``tau0 - T0`` is left as a lag when ``tau0 <= 5 theta``,
+  the gain scaled by ``T0/tau0`` when ``tau0 >= T0 >= 5 theta``, and so on;
 * the second-order model keeps ``tau_1``, takes ``tau_2 + tau_3/2`` as its second lag and adds
   ``tau_3/2`` and every smaller lag to the delay;
 * the first-order model (``foptd``, as Skogestad tabulates it beside the second-order one) takes
@@ -181,51 +183,101 @@ def half_rule(sys: Any, delay: float = 0.0) -> HalfRule:
     return _reduce(k, sorted(real, reverse=True), pairs, t0s, delay)
 
 
+def _model_delay(order: int, lags: list[float], theta: float) -> float:
+    """The effective delay of the model of ``order`` (2, 1, or 0 for a kept complex pair,
+    whose real lags all go to the delay) made of the descending ``lags``."""
+    if order == 0:
+        return theta + sum(lags)
+    if len(lags) <= order:
+        return theta
+    return theta + lags[order] / 2.0 + sum(lags[order + 1 :])
+
+
+def _zero_rule(
+    T0: float, lags: list[float], theta: float, order: int
+) -> tuple[float, list[float], str]:
+    """Skogestad's rules T1-T3 for one zero ``(T0 s + 1)`` against a neighbouring lag
+    ``tau0``: ``(gain factor, the lags after, the rule in words)``. ``theta`` is the delay before
+    the lags' share; the rules need the final model's effective delay, found by iterating."""
+    larger = [tau for tau in lags if tau >= T0]
+    tau0 = min(larger) if larger else max(lags)  # the closest larger lag, else the largest
+    rest = list(lags)
+    rest.remove(tau0)
+    rule = ""
+    factor, left = 1.0, rest
+    th = _model_delay(order, rest, theta)
+    for _ in range(20):
+        if T0 >= tau0:  # the zero is slower than every lag: rules T1, T1a, T1b
+            if tau0 >= th:
+                factor, left, rule = T0 / tau0, rest, "T1: gain T0/tau0"
+            elif T0 >= th:
+                factor, left, rule = T0 / th, rest, "T1a: gain T0/theta"
+            else:
+                factor, left, rule = 1.0, rest, "T1b: gain 1"
+        elif T0 >= 5.0 * th:
+            factor, left, rule = T0 / tau0, rest, "T2: gain T0/tau0"
+        else:
+            tt = min(tau0, 5.0 * th)
+            factor = tt / tau0
+            left = sorted([*rest, tt - T0], reverse=True) if tt > T0 else rest
+            rule = f"T3: gain {factor:.6g}, lag {tt - T0:.6g}"
+        new = _model_delay(order, left, theta)
+        if new == th:
+            break
+        th = new
+    return factor, left, f"LHP zero ({T0:.6g}s+1) against the lag {tau0:.6g}: rule {rule}"
+
+
 def _reduce(
     k: float, lags: list[float], pairs: list[complex], zeros_t0: list[float], delay: float
 ) -> HalfRule:
     """The rule on a factored plant: real ``lags`` (descending), complex pole ``pairs``, the
-    zeros' time constants and the delay."""
+    zeros' time constants and the delay. A left-half-plane zero is approximated by Skogestad's
+    rules T1-T3 against the model of each order (its effective delay decides), so the
+    second- and first-order models may take it differently."""
+    if len(pairs) > 1:
+        raise ValueError("more than one complex pair: outside the half rule")
     steps = []
     theta = delay
-    lags = list(lags)
     for T0 in zeros_t0:
         if T0 < 0:
             theta += -T0
             steps.append(f"RHP zero (-{-T0:.6g}s+1): +{-T0:.6g} to the delay")
-            continue
-        bigger = [tau for tau in lags if tau >= T0]
-        if not bigger:
-            raise ValueError(
-                f"the zero ({T0:.6g}s+1) is slower than every lag: outside the half rule"
-            )
-        tau0 = min(bigger)
-        lags.remove(tau0)
-        rest = tau0 - T0
-        steps.append(f"LHP zero ({T0:.6g}s+1) against the lag {tau0:.6g}: lag {rest:.6g}")
-        if rest > 0:
-            lags.append(rest)
-        lags.sort(reverse=True)
-    if len(pairs) > 1:
-        raise ValueError("more than one complex pair: outside the half rule")
+
+    def with_zeros(order: int) -> tuple[float, list[float], list[str]]:
+        gain, kept, said = k, sorted(lags, reverse=True), []
+        for T0 in sorted((z for z in zeros_t0 if z > 0), reverse=True):
+            if not kept:
+                raise ValueError(f"the zero ({T0:.6g}s+1) has no lag to cancel against")
+            factor, kept, words = _zero_rule(T0, kept, theta, order)
+            gain *= factor
+            said.append(words)
+        return gain, kept, said
+
     if pairs:
         p = pairs[0]
         pair_tau = -1.0 / p.real
-        if lags and max(lags) > pair_tau:
+        gain, real, said = with_zeros(0)
+        if real and max(real) > pair_tau:
             raise ValueError("the complex poles are not dominant: outside the half rule")
-        theta += sum(lags)
-        steps.append(f"dominant complex pair kept; real lags {lags} to the delay")
+        steps += said
+        theta_pair = theta + sum(real)
+        steps.append(f"dominant complex pair kept; real lags {real} to the delay")
         w2, two_zw = float(abs(p) ** 2), float(-2.0 * p.real)
-        plant = SOPTD.from_polynomial(k * w2, 1.0, two_zw, w2, theta)
-        return HalfRule(plant=plant, lags=[], delay=theta, steps=steps)
-    if len(lags) < 2:
+        plant = SOPTD.from_polynomial(gain * w2, 1.0, two_zw, w2, theta_pair)
+        return HalfRule(plant=plant, lags=[], delay=theta_pair, steps=steps)
+    gain, second, said = with_zeros(2)
+    steps += said
+    if len(second) < 2:
         raise ValueError("a second-order model needs at least two lags")
-    tau1, tau2 = lags[0], lags[1]
-    foptd = (k, tau1 + tau2 / 2.0, theta + tau2 / 2.0 + sum(lags[2:]))
-    if len(lags) > 2:
-        half = lags[2] / 2.0
-        tau2 += half
-        theta += half + sum(lags[3:])
-        steps.append(f"half rule: lag {lags[2]:.6g} split, lags {lags[3:]} to the delay")
-    plant = SOPTD.from_lags(k, tau1, tau2, theta)
-    return HalfRule(plant=plant, lags=[tau1, tau2], delay=theta, steps=steps, foptd=foptd)
+    k1, first, said1 = with_zeros(1)
+    if said1 != said:
+        steps += [f"first-order model: {w}" for w in said1]
+    foptd = (k1, first[0] + first[1] / 2.0, _model_delay(1, first, theta))
+    tau1, tau2 = second[0], second[1]
+    if len(second) > 2:
+        tau2 += second[2] / 2.0
+        steps.append(f"half rule: lag {second[2]:.6g} split, lags {second[3:]} to the delay")
+    theta2 = _model_delay(2, second, theta)
+    plant = SOPTD.from_lags(gain, tau1, tau2, theta2)
+    return HalfRule(plant=plant, lags=[tau1, tau2], delay=theta2, steps=steps, foptd=foptd)

@@ -60,3 +60,48 @@ def test_clustered_roots_give_a_repeated_root_back(root, multiplicity, others):
     assert all(z.imag == 0 for z in got)
     want = sorted(poles)
     assert np.allclose([z.real for z in got], want, rtol=1e-6)
+
+
+def test_a_slow_lead_zero_is_skogestads_rule_t2_example_e3():
+    # Skogestad (2003), Example E3: 2(15s+1)/((20s+1)(s+1)(0.1s+1)^2); 20 >= 15 >= 5 theta,
+    # so (15s+1)/(20s+1) ~ 15/20 (rule T2): 1.5 e^{-0.05s}/((s+1)(0.15s+1)) and
+    # 1.5 e^{-0.15s}/(1.05s+1), his published models
+    r = half_rule_of_lags(2.0, [20.0, 1.0, 0.1, 0.1], [15.0])
+    assert r.plant.dc_gain == pytest.approx(1.5, rel=1e-12)
+    assert r.lags == pytest.approx([1.0, 0.15], rel=1e-12)
+    assert r.delay == pytest.approx(0.05, rel=1e-12)
+    assert r.foptd == pytest.approx((1.5, 1.05, 0.15), rel=1e-12)
+    # the same plant as polynomials (root finding) reduces the same
+    num = 2.0 * np.poly([-1 / 15.0]) * 15.0
+    den = np.poly([-1 / 20.0, -1.0, -10.0, -10.0]) * (20.0 * 0.1 * 0.1)
+    p = half_rule((num, den))
+    assert p.lags == pytest.approx(r.lags, rel=1e-9) and p.delay == pytest.approx(0.05, rel=1e-9)
+
+
+@pytest.mark.parametrize(
+    ("zero", "gain", "rule"),
+    [
+        (3.0, 3.0 / 2.0, "T1:"),  # T0 = 3 >= tau0 = 2 >= theta = 0.5: T0/tau0
+        (3.0, 3.0 / 2.4, "T1a:"),  # T0 = 3 >= theta = 2.4 >= tau0 = 2: T0/theta
+        (2.5, 1.0, "T1b:"),  # theta = 2.8 >= T0 = 2.5 >= tau0 = 2: 1
+    ],
+)
+def test_a_zero_slower_than_every_lag_follows_rules_t1(zero, gain, rule):
+    # the rules' closed forms (Skogestad 2003, eq. 10) on (T0 s + 1)/((2s+1)(s+1)(0.2s+1)):
+    # the zero takes the lag 2, the second-order model's delay is the plant's alone
+    delay = {"T1:": 0.5, "T1a:": 2.4, "T1b:": 2.8}[rule]
+    r = half_rule_of_lags(1.0, [2.0, 1.0, 0.2], [zero], delay=delay)
+    assert r.plant.dc_gain == pytest.approx(gain, rel=1e-12)
+    assert r.lags == pytest.approx([1.0, 0.2], rel=1e-12) and r.delay == delay
+    assert any(rule in s for s in r.steps)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.floats(0.05, 40.0), st.floats(0.0, 3.0))
+def test_the_zero_rules_are_continuous_in_the_zero(t0, delay):
+    # at every boundary between rules the gains agree (T1 = T2 at T0 = tau0, T2 = T3 at
+    # T0 = 5 theta, ...): a zero moved by 1e-9 moves the model's gain by little
+    def gain(z):
+        return half_rule_of_lags(1.0, [30.0, 4.0, 1.0, 0.3], [z], delay=delay).plant.dc_gain
+
+    assert gain(t0 * (1 + 1e-9)) == pytest.approx(gain(t0), rel=1e-6)

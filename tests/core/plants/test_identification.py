@@ -326,7 +326,9 @@ def test_half_rule_takes_python_control_and_keeps_a_dominant_complex_pair():
         ([1.0], [1.0, -1.0, 2.0], "stable"),
         ([1.0, 1.0, 1.0, 1.0], [1.0, 2.0, 1.0], "improper"),
         ([1.0], [1.0, 1.0], "two lags"),
-        ([5.0, 1.0], [1.0, 2.0, 1.0], "slower than every lag"),
+        # (5s+1)/(s+1)^2: rule T1 takes one lag with the slow zero, one lag is left
+        ([5.0, 1.0], [1.0, 2.0, 1.0], "two lags"),
+        ([1.0, 0.0], [1.0, 2.0, 1.0], "zero at s = 0"),
         ([1.0], np.polymul([1.0, 0.2, 1.0], [10.0, 1.0]), "not dominant"),
     ],
 )
