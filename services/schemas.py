@@ -7,6 +7,7 @@ The HTTP answers and the synchronous routes' bodies are the API's (:mod:`pidpole
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Annotated, Any, Literal
 
 from pydantic import (
@@ -38,6 +39,21 @@ class StrictModel(BaseModel):
 PoleType = Literal["complex", "real", "mixed"]
 
 _BENCH = test_bench()
+
+
+class FoptdIn(StrictModel):
+    """A first-order model ``dc_gain e^{-L s}/(T s + 1)`` (identify's or reduce's ``foptd``)."""
+
+    dc_gain: float = Field(ge=-1e9, le=1e9, description="steady-state gain, non-zero")
+    T: float = Field(ge=1e-6, le=1e6, description="lag")
+    L: float = Field(ge=0, le=1e6, description="dead time")
+
+    @field_validator("dc_gain")
+    @classmethod
+    def _nonzero(cls, v: float) -> float:
+        if not 1e-9 <= abs(v) <= 1e9:
+            raise ValueError("dc_gain must be non-zero, |dc_gain| within [1e-9, 1e9]")
+        return v
 
 
 class PlantIn(StrictModel):
@@ -74,6 +90,12 @@ class PlantIn(StrictModel):
     )
     min_delay: float | None = Field(
         None, ge=1e-6, le=1e6, description="design for at least this delay"
+    )
+    foptd: FoptdIn | None = Field(
+        None,
+        description="the first-order model of the original plant (identify's document for an "
+        "FOPTD fit, reduce's for a higher-order plant): AMIGO, IMC and SIMC-PI use it rather "
+        "than reducing the SOPTD model a second time",
     )
 
     @field_validator("name")
@@ -134,6 +156,9 @@ class PlantIn(StrictModel):
             if K is None or L is None or T is None or zeta is None:  # _one_form rules it out
                 raise ValueError("a plant needs a name or all of K, L, T, zeta")
             plant = SOPTD(K, L, T, zeta)
+        if self.foptd is not None:
+            f = self.foptd
+            plant = replace(plant, foptd=(f.dc_gain, f.T, f.L))
         return floor_delay(plant, self.sample_interval, self.min_delay)
 
 

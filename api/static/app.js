@@ -104,6 +104,7 @@ function plantOfForm() {
   // the identified model, unchanged: its data's interval floors the delay
   if (identified && ["K", "L", "T", "zeta"].every((k) => plant[k] === identified.plant[k])) {
     plant.sample_interval = identified.sample_interval;
+    if (identified.foptd) plant.foptd = identified.foptd; // an FOPTD fit's own first-order model
   }
   return plant;
 }
@@ -178,7 +179,7 @@ async function identifyCsv() {
     const p = doc.plant, se = doc.stderr, ci = doc.ci95;
     $("bench").value = "";
     for (const k of ["K", "L", "T", "zeta"]) $(k).value = p[k];
-    identified = { plant: p, sample_interval: doc.sample_interval, structure: doc.structure, ci95: ci };
+    identified = { plant: p, sample_interval: doc.sample_interval, structure: doc.structure, ci95: ci, foptd: doc.foptd };
     $("box_scale").value = "plant"; // an identified plant is sampled at its own time scale
     const names = { dc_gain: "dc gain", L: "delay L", tau1: "lag tau1", tau2: "lag tau2", T: "T", zeta: "ζ" };
     const rows = Object.entries(doc.parameters).map(([k, v]) =>
@@ -216,6 +217,7 @@ async function identifyCsv() {
 async function certifyIdentified() {
   show("certify-error");
   const plant = { ...identified.plant, sample_interval: identified.sample_interval };
+  if (identified.foptd) plant.foptd = identified.foptd;
   const body = { plant, region: "ci95", intervals: { structure: identified.structure, ci95: identified.ci95 } };
   if ($("certify-max-ms").value.trim() !== "") body.max_ms = Number($("certify-max-ms").value);
   $("certify-ci95").disabled = true;

@@ -19,7 +19,7 @@ from ..choices import (
 )
 from ..exceptions import OptionError
 from ..plants.plant import SOPTD, test_bench
-from ..tuning.pipeline.config import METHOD_OPTIONS, plant_time_scale
+from ..tuning.pipeline.config import METHOD_OPTIONS, DesignConfig
 from ..tuning.sampling import PRESETS, DesignSpace
 
 
@@ -107,7 +107,7 @@ def plant_from_args(args: argparse.Namespace) -> SOPTD:
     on stderr and kept in ``args.plant_notes`` (for the JSON documents' ``notes``)."""
     from ..plants.delay_floor import floor_delay
 
-    plant, sample_interval, foptd = _given_plant(args)
+    plant, sample_interval = _given_plant(args)
     min_delay = getattr(args, "min_delay", None)
     model = getattr(args, "model", None)
     try:
@@ -129,16 +129,12 @@ def plant_from_args(args: argparse.Namespace) -> SOPTD:
     for note in notes:
         print(f"pidpole: note: {note}".replace("(min_delay", "(--min-delay"), file=sys.stderr)
     args.plant_notes = notes
-    # the model's first-order model (AMIGO, IMC), with the delay floored as the plant's was
-    args.foptd = None if foptd is None else (foptd[0], foptd[1], max(foptd[2], plant.L))
     return plant
 
 
-def _given_plant(
-    args: argparse.Namespace,
-) -> tuple[SOPTD, float | None, tuple[float, float, float] | None]:
-    """The plant as given, with the sample interval of its data and the first-order model of
-    the original plant (a model document's)."""
+def _given_plant(args: argparse.Namespace) -> tuple[SOPTD, float | None]:
+    """The plant as given (a model document's with the first-order model of the original
+    plant it carries), with the sample interval of its data."""
     explicit = {"K": args.K, "L": args.L, "T": args.T, "zeta": args.zeta_ol}
     given = [k for k, v in explicit.items() if v is not None]
     model = getattr(args, "model", None)
@@ -153,7 +149,7 @@ def _given_plant(
         name = {k.lower(): k for k in bench}.get(args.plant.strip().lower())  # g5 is G5
         if name is None:
             raise UsageError(f"unknown plant {args.plant!r}; choose one of {', '.join(bench)}")
-        return bench[name], None, None
+        return bench[name], None
     if len(given) != 4:
         missing = ", ".join(
             f"--{k if k != 'zeta' else 'zeta-ol'}" for k in explicit if k not in given
@@ -166,7 +162,7 @@ def _given_plant(
             f"--L must be > 0 (dominant pole placement needs a dead time), got {args.L}"
         )
     try:
-        return SOPTD(**explicit), None, None
+        return SOPTD(**explicit), None
     except ValueError as exc:
         raise UsageError.of(exc, "invalid plant: ") from None
 
@@ -218,22 +214,16 @@ def flags_of(parser: argparse.ArgumentParser) -> dict[str, str]:
     return out
 
 
-def _plant_from_model(
-    path: str,
-) -> tuple[SOPTD, float | None, tuple[float, float, float] | None]:
-    """The plant of a model document (``{"plant": {"K", "L", "T", "zeta"}, ...}``), the
-    sample interval of the data it was fitted to and its first-order model (``foptd``)."""
-    from ..tuning.baselines import foptd_from_document
+def _plant_from_model(path: str) -> tuple[SOPTD, float | None]:
+    """The plant of a model document (``{"plant": {"K", "L", "T", "zeta"}, ...}``) with the
+    first-order model it carries, and the sample interval of the data it was fitted to."""
+    from ..plants.delay_floor import model_plant
 
     try:
         with open(path, encoding="utf-8") as fh:
             doc = json.load(fh)
         interval = doc.get("sample_interval")
-        return (
-            SOPTD.from_dict(doc["plant"]),
-            None if interval is None else float(interval),
-            foptd_from_document(doc),
-        )
+        return model_plant(doc), None if interval is None else float(interval)
     except OSError as exc:
         raise UsageError(f"--model {path}: {exc.strerror or exc}") from None
     except UnicodeDecodeError:
@@ -376,15 +366,10 @@ def design_options(args: argparse.Namespace, plant: SOPTD | None = None) -> dict
     options = {name: getattr(args, name) for name in METHOD_OPTIONS}
     if options["box_scale"] is None:
         options["box_scale"] = "plant" if getattr(args, "model", None) else "absolute"
-    if plant is not None and options["box_scale"] == "absolute" and plant.L > 0:
-        tau = plant_time_scale(plant)
-        if not 0.1 <= tau <= 10.0:
-            print(
-                f"pidpole: note: the plant's time scale is {tau:.4g} s, far from 1 s: the "
-                "box's omega_cl is in rad/s and may keep few samples; --box-scale plant "
-                "samples it in units of 1/time scale",
-                file=sys.stderr,
-            )
+    if plant is not None and plant.L > 0:
+        note = DesignConfig(plant, 1, 0, box_scale=options["box_scale"]).scale_note
+        if note is not None:  # said before the work, and in the document's notes after it
+            print(f"pidpole: note: {note}", file=sys.stderr)
     return {
         "space": space_from_args(args),
         **options,

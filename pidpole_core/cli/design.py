@@ -326,7 +326,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     simc_tau_c = _simc_tau_c(args)
     result = run_design(args, plant)
     try:
-        doc = compare(plant, result, seed=args.seed, foptd=args.foptd, simc_tau_c=simc_tau_c)
+        doc = compare(plant, result, seed=args.seed, simc_tau_c=simc_tau_c)
     except ValueError as exc:
         raise UsageError.of(exc) from None
     if args.json:
@@ -405,9 +405,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
             label = f"PID (Kp {gains[0]:.4g}, Ki {gains[1]:.4g}, Kd {gains[2]:.4g})"
             controllers = {label: gains}
             if args.baselines:
-                controllers.update(
-                    baseline_gains(plant, foptd=args.foptd, simc_tau_c=_simc_tau_c(args))
-                )
+                controllers.update(baseline_gains(plant, simc_tau_c=_simc_tau_c(args)))
             model = int_or_exact("--response-model", args.response_model)
             try:
                 fig = plot_responses(

@@ -23,11 +23,10 @@ from ..analysis.measures import evaluate
 from ..exceptions import DataError, OptionError
 from ..implement.forms import standard_form
 from ..pieces import Steps, run_steps
-from ..plants.delay_floor import floor_delay
+from ..plants.delay_floor import floor_delay, model_plant
 from ..plants.identification import StepNotLogged, identify
 from ..plants.plant import SOPTD
-from ..tuning.baselines import foptd_from_document
-from ..tuning.recommendation import DEFAULT_MAX_MS, classical_controllers, recommend
+from ..tuning.recommendation import DEFAULT_MAX_MS, recommend
 from .loops import LoopData
 
 __all__ = [
@@ -168,16 +167,13 @@ def tune_loop(
     nrmse = float(ident.fit["nrmse"])
     if not nrmse <= opts["max_nrmse"]:
         return _untuned(doc, "fit_too_poor", f"NRMSE {nrmse:.1f} % > {opts['max_nrmse']:g} %")
-    plant, floor_notes = floor_delay(ident.plant, ident.sample_interval, None)
+    plant, floor_notes = floor_delay(model_plant(model), ident.sample_interval, None)
     doc["warnings"] += floor_notes
     # a reverse-acting loop (negative gain) is designed on its mirror: K C is what the loop
     # sees, so the mirror's gains negated give the same closed loop, and the design's box and
     # the rules' formulas stay in the positive range they are stated for
     sign = -1.0 if plant.K < 0 else 1.0
-    mirror = SOPTD(sign * plant.K, plant.L, plant.T, plant.zeta)
-    foptd = foptd_from_document(model)
-    if foptd is not None:
-        foptd = (sign * foptd[0], foptd[1], foptd[2])
+    mirror = _mirrored(plant, sign)
     res = design(
         mirror,
         opts["samples"],
@@ -186,8 +182,8 @@ def tune_loop(
         box_scale=opts["box_scale"],
         max_ms=opts["max_ms"],
     )
-    # the design's rules are on the half rule's first-order model; an FOPTD fit's own is better
-    rules = res.classical if foptd is None else classical_controllers(mirror, foptd=foptd)
+    # the rules are on the first-order model the plant carries (an FOPTD fit's own)
+    rules = res.classical
     robust = recommend(res.robust, {}, max_ms=opts["max_ms"])
     overall = recommend(res.robust, rules, max_ms=opts["max_ms"])
     chosen = robust
@@ -241,6 +237,13 @@ def tune_loop(
     return doc
 
 
+def _mirrored(plant: SOPTD, sign: float) -> SOPTD:
+    """The plant with its gain (and its first-order model's) times ``sign``."""
+    f = plant.foptd
+    foptd = None if f is None else (sign * f[0], f[1], f[2])
+    return SOPTD(sign * plant.K, plant.L, plant.T, plant.zeta, foptd=foptd)
+
+
 def _certificate(ident: Any, plant: SOPTD, opts: Mapping[str, Any]) -> dict[str, Any]:
     """A controller certified over the model's 95 % intervals (scaled about their centre by
     ``region_scale``; a reverse-acting loop on its mirror, as its design), or why there is
@@ -259,7 +262,7 @@ def _certificate(ident: Any, plant: SOPTD, opts: Mapping[str, Any]) -> dict[str,
         lo, hi = sorted((sign * region.K[0], sign * region.K[1]))
         mirror = replace(region, K=(lo, hi))
         c = certify(
-            SOPTD(sign * plant.K, plant.L, plant.T, plant.zeta),
+            _mirrored(plant, sign),
             mirror,
             max_ms=opts["max_ms"],
             samples=opts["samples"],

@@ -12,12 +12,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from dataclasses import replace
 from typing import Any
 
 from ..exceptions import OptionError
 from .plant import SOPTD
 
-__all__ = ["floor_delay", "plant_from_document"]
+__all__ = ["floor_delay", "model_plant", "plant_from_document"]
 
 
 def floor_delay(
@@ -74,10 +75,21 @@ def plant_from_document(
 ) -> tuple[SOPTD, list[str]]:
     """The plant of a model document (``pidpole identify --json``, ``reduce --json``) as a
     design takes it: :func:`floor_delay` with the document's ``sample_interval``."""
-    plant = SOPTD.from_dict(doc["plant"])
+    plant = model_plant(doc)
     interval = doc.get("sample_interval")
     return floor_delay(plant, None if interval is None else float(interval), min_delay)
 
 
+def model_plant(doc: Mapping[str, Any]) -> SOPTD:
+    """The plant of a model document carrying the document's first-order model (``"foptd":
+    {"dc_gain", "T", "L"}``, written by ``reduce`` and by ``identify`` for an FOPTD fit) when
+    its ``plant`` does not carry one itself."""
+    plant = SOPTD.from_dict(doc["plant"])
+    f = doc.get("foptd")
+    if f and plant.foptd is None:
+        plant = replace(plant, foptd=(f["dc_gain"], f["T"], f["L"]))
+    return plant
+
+
 def _with_delay(plant: SOPTD, L: float) -> SOPTD:
-    return SOPTD(plant.K, L, plant.T, plant.zeta, name=plant.name, label=plant.label)
+    return plant.with_delay(L)

@@ -24,7 +24,7 @@ zeros than poles are outside the rule and raise ``ValueError``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -280,4 +280,5 @@ def _reduce(
         steps.append(f"half rule: lag {second[2]:.6g} split, lags {second[3:]} to the delay")
     theta2 = _model_delay(2, second, theta)
     plant = SOPTD.from_lags(gain, tau1, tau2, theta2)
+    plant = replace(plant, foptd=foptd)  # the rules that need a first-order model take it
     return HalfRule(plant=plant, lags=[tau1, tau2], delay=theta2, steps=steps, foptd=foptd)

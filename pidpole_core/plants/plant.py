@@ -70,6 +70,10 @@ class SOPTD:
     zeta: float
     name: str | None = None
     label: str | None = None
+    #: the first-order model ``(k, Tf, Lf)`` of the plant this model stands for, when one is
+    #: known (the half rule's of a higher-order plant, an FOPTD fit's own): the rules that need
+    #: one (AMIGO, IMC, SIMC PI) use it rather than reducing this model a second time
+    foptd: tuple[float, float, float] | None = None
 
     def __post_init__(self) -> None:
         K = _check_finite("K", self.K)
@@ -88,6 +92,16 @@ class SOPTD:
         object.__setattr__(self, "L", L)
         object.__setattr__(self, "T", T)
         object.__setattr__(self, "zeta", zeta)
+        if self.foptd is not None:
+            try:
+                k, Tf, Lf = (float(v) for v in self.foptd)
+            except (TypeError, ValueError):
+                raise OptionError("foptd", "must be (k, Tf, Lf)") from None
+            if not (math.isfinite(k) and k != 0 and math.isfinite(Tf) and Tf > 0):
+                raise OptionError("foptd", f"needs k != 0 and Tf > 0, got {self.foptd}")
+            if not (math.isfinite(Lf) and Lf >= 0):
+                raise OptionError("foptd", f"needs Lf >= 0, got {self.foptd}")
+            object.__setattr__(self, "foptd", (k, Tf, Lf))
 
     # -- alternative constructors -------------------------------------------------------
     @classmethod
@@ -173,13 +187,32 @@ class SOPTD:
         return g
 
     def to_dict(self) -> dict[str, Any]:
-        """``{"name", "K", "L", "T", "zeta"}`` as the documents hold a plant."""
-        return {"name": self.name, "K": self.K, "L": self.L, "T": self.T, "zeta": self.zeta}
+        """``{"name", "K", "L", "T", "zeta"}`` as the documents hold a plant, and ``"foptd":
+        {"dc_gain", "T", "L"}`` when the plant carries a first-order model."""
+        out: dict[str, Any] = {
+            "name": self.name, "K": self.K, "L": self.L, "T": self.T, "zeta": self.zeta
+        }  # fmt: skip
+        if self.foptd is not None:
+            out["foptd"] = dict(zip(("dc_gain", "T", "L"), self.foptd, strict=True))
+        return out
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> SOPTD:
         """Inverse of :meth:`to_dict` (an optional ``label`` is kept too)."""
-        return cls(d["K"], d["L"], d["T"], d["zeta"], name=d.get("name"), label=d.get("label"))
+        f = d.get("foptd")
+        foptd = None if not f else (f["dc_gain"], f["T"], f["L"])
+        return cls(
+            d["K"], d["L"], d["T"], d["zeta"], name=d.get("name"), label=d.get("label"),
+            foptd=foptd,
+        )  # fmt: skip
+
+    def with_delay(self, L: float) -> SOPTD:
+        """The same plant with the delay ``L`` (its first-order model's delay no shorter than
+        ``L``: the delay floor of :mod:`.delay_floor` applies to both)."""
+        foptd = self.foptd
+        if foptd is not None:
+            foptd = (foptd[0], foptd[1], max(foptd[2], L))
+        return SOPTD(self.K, L, self.T, self.zeta, self.name, self.label, foptd)
 
     @classmethod
     def from_transfer_function(cls, sys: Any, delay: float = 0.0) -> SOPTD:

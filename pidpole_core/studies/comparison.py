@@ -4,6 +4,7 @@ with the same measures and perturbation scan."""
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import replace
 from typing import Any
 
 from .._types import Document
@@ -11,7 +12,7 @@ from ..analysis.measures import evaluate
 from ..analysis.robustness import max_allowable_perturbation
 from ..implement.forms import series_form, standard_form
 from ..plants.plant import SOPTD
-from ..tuning.baselines import baseline_gains, baseline_notes, simc_settings
+from ..tuning.baselines import baseline_gains, simc_settings
 from ..tuning.pipeline import DesignResult
 from ..tuning.recommendation import classical_controllers, design_notes, recommend
 
@@ -48,13 +49,16 @@ def compare(
     >>> sorted(doc["controllers"])[:3]
     ['AMIGO', 'IMC', 'SIMC']
     """
+    if foptd is not None:  # the rules and the notes take the first-order model given
+        k, Tf, Lf = (float(v) for v in foptd)
+        plant = replace(plant, foptd=(k, Tf, Lf))
     controllers: dict[str, tuple[float, float, float]] = {}
     for pt in result.config.pole_types:
         r = result.robust[pt]
         if r is not None:
             controllers[f"robust-{pt}"] = (r["Kp"], r["Ki"], r["Kd"])
     absent: dict[str, str] = {}
-    controllers.update(baseline_gains(plant, foptd=foptd, simc_tau_c=simc_tau_c, absent=absent))
+    controllers.update(baseline_gains(plant, simc_tau_c=simc_tau_c, absent=absent))
     simc = simc_settings(plant, simc_tau_c)
     rows: dict[str, Any] = {}
     for name, gains in controllers.items():
@@ -75,12 +79,12 @@ def compare(
                 "exact": robust["exact"]["max_allowable"],
             },
         }
-    classical = classical_controllers(plant, foptd=foptd, simc_tau_c=simc_tau_c)
+    classical = classical_controllers(plant, simc_tau_c=simc_tau_c)
     cfg = result.config
     return {
         "plant": plant.to_dict(),
         "design": result.to_dict(),
         "controllers": rows,
         "recommended": recommend(result.robust, classical, max_ms=cfg.max_ms, min_pm=cfg.min_pm),
-        "notes": [*design_notes(plant), *baseline_notes(plant, foptd), *absent.values()],
+        "notes": [*design_notes(plant), *absent.values()],
     }

@@ -33,7 +33,7 @@ All functions return parallel gains ``(Kp, Ki, Kd)``.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -46,7 +46,6 @@ __all__ = [
     "amigo",
     "baseline_gains",
     "baseline_notes",
-    "foptd_from_document",
     "foptd_model",
     "imc",
     "normalised_dead_time",
@@ -153,7 +152,10 @@ def _step(plant: SOPTD, t: float) -> float:
 
 def foptd_model(plant: SOPTD, foptd: Sequence[float] | None = None) -> FOPTD:
     """First-order-plus-dead-time model ``(k, Tf, Lf)`` of the plant (see module docstring);
-    ``foptd`` when given (checked: finite, ``Tf > 0``, ``Lf >= 0``)."""
+    ``foptd`` when given (checked: finite, ``Tf > 0``, ``Lf >= 0``), else the one the plant
+    carries (:attr:`SOPTD.foptd`)."""
+    if foptd is None:
+        foptd = plant.foptd
     if foptd is not None:
         k, Tf, Lf = (float(v) for v in foptd)
         if not (math.isfinite(k) and k != 0 and math.isfinite(Tf) and Tf > 0):
@@ -174,15 +176,6 @@ def foptd_model(plant: SOPTD, foptd: Sequence[float] | None = None) -> FOPTD:
     t63 = brentq(lambda t: _step(plant, t) - TWO_POINT_LEVELS[1], 1e-12 * plant.T, peak)
     Tf = 1.5 * (t63 - t28)
     return k, Tf, plant.L + t63 - Tf
-
-
-def foptd_from_document(doc: Mapping[str, Any]) -> FOPTD | None:
-    """The first-order model a model document carries (``"foptd": {"dc_gain", "T", "L"}``,
-    written by ``pidpole reduce`` and by ``identify`` for an FOPTD fit), or ``None``."""
-    f = doc.get("foptd")
-    if not f:
-        return None
-    return float(f["dc_gain"]), float(f["T"]), float(f["L"])
 
 
 def normalised_dead_time(plant: SOPTD, foptd: Sequence[float] | None = None) -> float:
@@ -287,10 +280,12 @@ def baseline_notes(plant: SOPTD, foptd: Sequence[float] | None = None) -> list[s
     'normalised dead time Lf/(Lf + Tf) = 0.015'
     """
     notes = []
+    if foptd is None:
+        foptd = plant.foptd
     if foptd is not None:
         notes.append(
             "AMIGO, IMC and SIMC-PI use the first-order model of the original plant "
-            "(k {:.4g}, Tf {:.4g}, Lf {:.4g}) the model document carries".format(*foptd)
+            "(k {:.4g}, Tf {:.4g}, Lf {:.4g}) the model carries".format(*foptd)
         )
     elif plant.zeta < 1.0:
         notes.append(

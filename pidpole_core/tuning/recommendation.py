@@ -24,10 +24,11 @@ from typing import Any
 from ..analysis.measures import evaluate
 from ..implement.forms import implementable, standard_form
 from ..plants.plant import SOPTD
-from .baselines import LAG_DOMINANT, baseline_gains, normalised_dead_time
+from .baselines import LAG_DOMINANT, baseline_gains, baseline_notes, normalised_dead_time
 
 __all__ = [
     "DEFAULT_MAX_MS",
+    "DELAY_DOMINANT",
     "classical_controllers",
     "design_notes",
     "implementable",  # re-exported from implement.forms
@@ -38,6 +39,10 @@ __all__ = [
 #: Ms/(Ms - 1) = 2 and the phase margin by 2 asin(1/(2 Ms)) = 29 degrees, the upper end of the
 #: range 1.2..2 of reasonable Ms (Åström & Hägglund, PID Controllers, 1995)
 DEFAULT_MAX_MS = 2.0
+#: above this normalised dead time a plant is delay-dominant: measured, on the bench's G7, G8,
+#: G9 (0.65..0.88) every robust design has a negative Kc, Ti or Td, and on plants with lags 1
+#: and 0.1 and delays 2..20 (0.66..0.95) every one has Ms > 2: the recommendation is a rule
+DELAY_DOMINANT = 0.6
 
 
 def classical_controllers(
@@ -168,15 +173,32 @@ def recommend(
 
 
 def design_notes(plant: SOPTD) -> list[str]:
-    """Notes on where the method is outside its useful range for ``plant``."""
+    """Notes on where the method is outside its useful range for ``plant`` (its normalised
+    dead time, on the first-order model the plant carries or the half rule's), and the
+    classical rules' own (:func:`~.baselines.baseline_notes`).
+
+    Examples
+    --------
+    >>> design_notes(SOPTD.from_lags(1.0, 1.0, 0.1, 8.0))[0][:46]
+    'normalised dead time Lf/(Lf + Tf) = 0.88 > 0.6'
+    """
     try:
         tau = normalised_dead_time(plant)
     except (ValueError, ArithmeticError):
         return []
-    if tau >= LAG_DOMINANT:
-        return []
-    return [
-        f"normalised dead time Lf/(Lf + Tf) = {tau:.2g} < {LAG_DOMINANT}: a lag-dominant plant, "
-        "where the dominant-pole designs tend to large Kd and high Ms; check Ms and the "
-        "recommendation, design with --max-ms, or use the classical rules (pidpole compare)"
-    ]
+    notes = []
+    if tau < LAG_DOMINANT:
+        notes.append(
+            f"normalised dead time Lf/(Lf + Tf) = {tau:.2g} < {LAG_DOMINANT}: a lag-dominant "
+            "plant, where the dominant-pole designs tend to large Kd and high Ms; check Ms and "
+            "the recommendation, design with --max-ms, certify over the model's uncertainty "
+            "(pidpole certify), or use the classical rules (pidpole compare)"
+        )
+    elif tau > DELAY_DOMINANT:
+        notes.append(
+            f"normalised dead time Lf/(Lf + Tf) = {tau:.2g} > {DELAY_DOMINANT}: a "
+            "delay-dominant plant, where the dominant-pole designs often have a negative Kc, "
+            "Ti or Td or a high Ms; check the recommendation, certify over the model's "
+            "uncertainty (pidpole certify), or use the classical rules (pidpole compare)"
+        )
+    return notes + baseline_notes(plant)

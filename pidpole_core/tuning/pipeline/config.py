@@ -132,6 +132,21 @@ class DesignConfig:
         )
 
     @property
+    def scale_note(self) -> str | None:
+        """What to know when an absolute box meets a plant whose time scale is more than 10x
+        from 1 s (its ``omega_cl`` is in rad/s, so it may keep few samples), else ``None``."""
+        if self.box_scale != "absolute":
+            return None
+        tau = self.time_scale
+        if 0.1 <= tau <= 10.0:
+            return None
+        return (
+            f"the plant's time scale is {tau:.4g} s, far from 1 s: the box's omega_cl is in "
+            "rad/s and may keep few samples; box_scale 'plant' (--box-scale plant) samples it "
+            "in units of 1/time scale"
+        )
+
+    @property
     def targets(self) -> bool:
         """Whether the design keeps only samples that meet a robustness target."""
         return self.max_ms is not None or self.min_pm is not None

@@ -314,7 +314,7 @@ def finish_reduction(
         points,
         classical=classical,
         recommended=advice,
-        notes=design_notes(config.plant),
+        notes=[*([config.scale_note] if config.scale_note else []), *design_notes(config.plant)],
     )
 
 

@@ -5,7 +5,7 @@ import json
 
 import pytest
 
-from pidpole_core import design, test_bench
+from pidpole_core import SOPTD, design, test_bench
 from tests.helpers import DESIGN_KEYS, ROBUST_KEYS
 
 from ._run import assert_usage_error, run
@@ -215,3 +215,23 @@ def test_a_design_without_stable_samples_says_what_to_try():
     assert out.returncode == 0
     hint = [line for line in out.stdout.splitlines() if line.startswith("hint")]
     assert hint and "--preset published" in hint[0] and "--samples" in hint[0]
+
+
+def test_an_absolute_box_on_a_slow_plant_is_noted_and_a_model_is_sampled_at_its_scale(tmp_path):
+    # lags 120 s and 30 s, L = 15 s: tau_s = 165^(2/3) 15^(1/3) = 74.19 s, far from 1 s
+    slow = SOPTD.from_lags(1.0, 120.0, 30.0, L=15.0)
+    flags = ["--K", str(slow.K), "--L", "15", "--T", str(slow.T), "--zeta-ol", str(slow.zeta)]
+    out = run("design", *flags, "--samples", "2000", "--json", "--no-progress")
+    assert out.returncode == 0, out.stderr
+    assert "time scale is 74.19 s" in out.stderr and "--box-scale plant" in out.stderr
+    doc = json.loads(out.stdout)
+    assert doc["box_scale"] == "absolute"  # the paper's convention for --K/--L/--T
+    assert any("time scale is 74.19 s" in n for n in doc["notes"])
+    at_plant = run("design", *flags, "--samples", "2000", "--box-scale", "plant", "--json")
+    assert "time scale" not in at_plant.stderr
+    assert not any("time scale" in n for n in json.loads(at_plant.stdout)["notes"])
+    # an identified model's document is sampled at its own scale by default
+    model = tmp_path / "slow.json"
+    model.write_text(json.dumps({"plant": slow.to_dict()}), encoding="utf-8")
+    by_model = run("design", "--model", str(model), "--samples", "2000", "--json")
+    assert json.loads(by_model.stdout)["box_scale"] == "plant", by_model.stderr

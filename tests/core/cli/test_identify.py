@@ -173,6 +173,11 @@ def test_reduce_records_the_first_order_model_and_compare_uses_it(tmp_path):
     assert got["controllers"]["AMIGO"]["gains"]["Kp"] == pytest.approx(kc)
     assert got["controllers"]["AMIGO"]["gains"]["Ki"] == pytest.approx(kc / ti)
     assert any("original plant" in n for n in got["notes"])
+    # the design inside the comparison takes the same first-order model (the rule applied once)
+    assert got["design"]["classical"]["AMIGO"]["gains"]["Kp"] == pytest.approx(kc)
+    assert got["design"]["plant"]["foptd"] == pytest.approx({"dc_gain": 1.0, "T": 2.5, "L": 1.47})
+    design = run("design", "--model", str(model), "--samples", "2000", "--json", "--no-progress")
+    assert json.loads(design.stdout)["classical"]["AMIGO"]["gains"]["Ki"] == pytest.approx(kc / ti)
     # SIMC in Skogestad's series form (E4: Kc 1.30, tauI 2, tauD 1.2)
     assert got["controllers"]["SIMC"]["series"] == pytest.approx(
         {"Kc": 2 / 1.54, "Ti": 2.0, "Td": 1.2}

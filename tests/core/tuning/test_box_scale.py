@@ -22,7 +22,7 @@ from pidpole_core.tuning.sampling import PRESETS
     T=st.floats(0.2, 3.0),
     zeta=st.floats(0.3, 3.0),
     gain=st.floats(0.1, 10.0),
-    a=st.sampled_from([1e-2, 0.37, 1.0, 7.5, 60.0, 1e3]),
+    a=st.floats(-2.0, 3.0).map(lambda e: 10.0**e),  # 1e-2..1e3, log-uniform
     seed=st.integers(0, 1000),
 )
 def test_a_stretched_plant_gets_the_same_design_stretched(L, T, zeta, gain, a, seed):

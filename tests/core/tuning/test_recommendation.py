@@ -123,8 +123,25 @@ def test_classical_controllers_measure_what_the_robust_designs_measure():
 def test_a_lag_dominant_plant_is_noted_and_the_bench_is_not():
     heater = SOPTD.from_lags(0.6, 180.0, 15.0, L=8.0)  # a TCLab-like heater, L/T ~ 0.04
     assert any("lag-dominant" in n for n in design_notes(heater))
+
     # of the bench only G6 (zeta 4, T 3, L 3): lags 3 (4 +- sqrt 15), by the half rule Tf =
     # 23.62 + 0.19, Lf = 3 + 0.19, Lf/(Lf + Tf) = 0.118
-    noted = [n for n, g in test_bench().items() if design_notes(g)]
+    def ranged(g):
+        return [n for n in design_notes(g) if "dominant plant" in n]
+
+    noted = [n for n, g in test_bench().items() if any("lag-dominant" in r for r in ranged(g))]
     assert noted == ["G6"]
-    assert "0.12 < 0.2" in design_notes(test_bench()["G6"])[0]
+    assert "0.12 < 0.2" in ranged(test_bench()["G6"])[0]
+    assert "pidpole certify" in ranged(test_bench()["G6"])[0]
+
+
+def test_a_delay_dominant_plant_is_noted():
+    # lags 1 and 0.1, L = 8: by the half rule Tf = 1.05, Lf = 8.05, Lf/(Lf + Tf) = 0.885
+    notes = design_notes(SOPTD.from_lags(1.0, 1.0, 0.1, L=8.0))
+    assert any("0.88 > 0.6" in n and "delay-dominant" in n for n in notes), notes
+    assert not any("dominant plant" in n for n in design_notes(SOPTD.from_lags(1.0, 1.0, 0.1, 1.0)))
+    # of the bench G7, G8, G9 (the half rule's or, for zeta < 1, the two-point fit's Lf/(Lf + Tf)
+    # 0.65, 0.88, 0.67), where every robust design has a negative standard-form parameter
+    delayed = [n for n, g in test_bench().items() if any("delay-dominant" in r for r in
+               design_notes(g))]  # fmt: skip
+    assert delayed == ["G7", "G8", "G9"]

@@ -6,6 +6,7 @@ import json
 import subprocess
 import sys
 import time
+from dataclasses import replace
 from datetime import datetime
 
 import numpy as np
@@ -14,7 +15,7 @@ from fastapi.testclient import TestClient
 
 from pidpole.api.main import create_app
 from pidpole.services.settings import Settings
-from pidpole_core import design, test_bench
+from pidpole_core import SOPTD, design, test_bench
 from pidpole_core.serialize import jsonable
 
 from ..helpers import wait_finished
@@ -546,3 +547,46 @@ def test_identify_reads_a_log_as_loggers_write_it_and_its_model_designs(sqlite_u
         assert result["notes"] and "half the data's sample interval" in result["notes"][0]
         bad = c.post("/v1/jobs", json={"plant": {**doc["plant"], "L": 0.0}, "samples": 2000})
         assert bad.status_code == 422 and "min_delay" in bad.json()["detail"][0]["msg"]
+
+
+def test_a_plant_carrying_its_first_order_model_gets_the_rules_on_it(sqlite_url):
+    # Skogestad's E4 reduced: the SOPTD 1/((2s+1)(1.2s+1)) e^{-0.77s} and the original
+    # plant's FOPTD (k 1, T 2.5, L 1.47); AMIGO by hand on the latter (Åström & Hägglund's
+    # formulas), not on the SOPTD reduced a second time
+    e4 = SOPTD.from_lags(1.0, 2.0, 1.2, 0.77)
+    plant = {"K": e4.K, "L": e4.L, "T": e4.T, "zeta": e4.zeta}
+    foptd = {"dc_gain": 1.0, "T": 2.5, "L": 1.47}
+    body = {**SMALL, "plant": {**plant, "foptd": foptd}, "samples": 20_000}
+    with client_for(sqlite_url) as c:
+        jid = c.post("/v1/jobs", json=body).json()["id"]
+        assert wait(c, jid)["status"] == "succeeded"
+        doc = c.get(f"/v1/jobs/{jid}/result").json()
+        r = c.get(f"/v1/jobs/{jid}/responses", params={"pole_type": "real", "points": 50}).json()
+        bad = c.post("/v1/jobs", json={**body, "plant": {**plant, "foptd": {**foptd, "T": 0}}})
+        assert bad.status_code == 422
+        assert bad.json()["detail"][0]["loc"] == ["body", "plant", "foptd", "T"]
+    Tf, Lf = 2.5, 1.47
+    kc = 0.2 + 0.45 * Tf / Lf
+    ti = Lf * (0.4 * Lf + 0.8 * Tf) / (Lf + 0.1 * Tf)
+    assert doc["classical"]["AMIGO"]["gains"]["Kp"] == pytest.approx(kc, rel=1e-12)
+    assert doc["classical"]["AMIGO"]["gains"]["Ki"] == pytest.approx(kc / ti, rel=1e-12)
+    assert doc["plant"]["foptd"] == foptd
+    lib = design(replace(e4, foptd=(1.0, 2.5, 1.47)), 20_000, 7, preset="published")
+    assert without_timing(doc) == without_timing(jsonable(lib.to_dict()))
+    assert "AMIGO" in r["controllers"]
+
+
+def test_a_slow_plant_at_plant_scale_equals_the_library_and_absolute_is_noted(sqlite_url):
+    slow = SOPTD.from_lags(1.0, 120.0, 30.0, L=15.0)
+    plant = {"K": slow.K, "L": slow.L, "T": slow.T, "zeta": slow.zeta}
+    body = {"plant": plant, "samples": 20_000, "seed": 3, "box_scale": "plant"}
+    with client_for(sqlite_url) as c:
+        ids = [
+            c.post("/v1/jobs", json=b).json()["id"]
+            for b in (body, {**body, "box_scale": "absolute"})
+        ]
+        docs = [c.get(f"/v1/jobs/{i}/result").json() for i in ids if wait(c, i)]
+    lib = design(slow, 20_000, 3, box_scale="plant")
+    assert without_timing(docs[0]) == without_timing(jsonable(lib.to_dict()))
+    assert sum(docs[0]["counts"]["real"].values()) > 0
+    assert any("--box-scale plant" in n for n in docs[1]["notes"])
