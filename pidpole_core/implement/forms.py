@@ -281,18 +281,24 @@ def convert(
             "position": _position(b, a),
             "velocity": _velocity(b, a),
         }
-        doc["warnings"] = _discrete_warnings(poles, tf, float(Ts), method)
+        zeros = np.roots(b) if len(b) > 1 and any(b[1:]) else np.array([])
+        doc["warnings"] = _discrete_warnings(poles, zeros, tf, float(Ts), method)
     return doc
 
 
-def _discrete_warnings(poles: np.ndarray, Tf: float, Ts: float, method: str) -> list[str]:
+def _discrete_warnings(
+    poles: np.ndarray, zeros: np.ndarray, Tf: float, Ts: float, method: str
+) -> list[str]:
     """What is wrong with the discrete controller: a pole outside the unit circle, or on it
-    other than the integrator's ``z = 1``, and a filter faster than the sampling."""
+    other than the integrator's ``z = 1``, and a filter faster than the sampling. A pole that
+    a zero cancels (a PI written as a second-order difference equation) is no pole."""
     out = []
     for z in poles:
         r = abs(complex(z))
         if abs(complex(z) - 1.0) < 1e-9:
             continue  # the integrator
+        if zeros.size and np.min(np.abs(zeros - z)) < 1e-9 * max(1.0, r):
+            continue
         where = f"{complex(z).real:.4g}" + (f"{complex(z).imag:+.4g}j" if abs(z.imag) > 0 else "")
         if r > 1.0 + 1e-9:
             fix = (
@@ -303,9 +309,14 @@ def _discrete_warnings(poles: np.ndarray, Tf: float, Ts: float, method: str) -> 
             )
             out.append(f"unstable: the discrete controller has a pole at z = {where}; {fix}")
         elif r > 1.0 - 1e-9:
+            why = (
+                f"forward Euler at Ts = 2 Tf (Ts {Ts:.4g}, Tf {Tf:.4g}); use tustin or "
+                "backward, or a smaller Ts"
+                if method == "forward" and Tf > 0
+                else "a derivative without a filter; add a filter (filter_n or filter_tf)"
+            )
             out.append(
-                f"rings at the Nyquist frequency: a pole at z = {where} on the unit circle "
-                "(a derivative without a filter); add a filter (filter_n or filter_tf)"
+                f"rings at the Nyquist frequency: a pole at z = {where} on the unit circle ({why})"
             )
     if 0.0 < Tf < Ts / 2.0:
         out.append(

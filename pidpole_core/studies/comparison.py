@@ -12,9 +12,9 @@ from ..analysis.measures import evaluate
 from ..analysis.robustness import max_allowable_perturbation
 from ..implement.forms import series_form, standard_form
 from ..plants.plant import SOPTD
-from ..tuning.baselines import baseline_gains, simc_settings
+from ..tuning.baselines import baseline_gains
 from ..tuning.pipeline import DesignResult
-from ..tuning.recommendation import classical_controllers, design_notes, recommend
+from ..tuning.recommendation import classical_controllers, design_notes, recommend, rule_series
 
 __all__ = ["compare"]
 
@@ -59,16 +59,12 @@ def compare(
             controllers[f"robust-{pt}"] = (r["Kp"], r["Ki"], r["Kd"])
     absent: dict[str, str] = {}
     controllers.update(baseline_gains(plant, simc_tau_c=simc_tau_c, absent=absent))
-    simc = simc_settings(plant, simc_tau_c)
     rows: dict[str, Any] = {}
     for name, gains in controllers.items():
         ev = evaluate(plant, gains, pade_order=3)
         robust = max_allowable_perturbation(plant, gains, n_plants=n_plants, seed=seed)
-        series: dict[str, Any] | None
-        if name == "SIMC" and simc["form"] == "series":
-            series = {"Kc": simc["Kc"], "Ti": simc["tauI"], "Td": simc["tauD"]}
-        else:
-            series = series_form(*gains)
+        series = series_form(*gains) if name.startswith("robust-") else rule_series(
+            plant, name, gains, simc_tau_c)  # fmt: skip
         rows[name] = {
             "gains": dict(zip(("Kp", "Ki", "Kd"), gains, strict=True)),
             "standard": standard_form(*gains),

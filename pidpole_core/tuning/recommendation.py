@@ -22,9 +22,15 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 from ..analysis.measures import evaluate
-from ..implement.forms import implementable, standard_form
+from ..implement.forms import implementable, series_form, standard_form
 from ..plants.plant import SOPTD
-from .baselines import LAG_DOMINANT, baseline_gains, baseline_notes, normalised_dead_time
+from .baselines import (
+    LAG_DOMINANT,
+    baseline_gains,
+    baseline_notes,
+    normalised_dead_time,
+    simc_settings,
+)
 
 __all__ = [
     "DEFAULT_MAX_MS",
@@ -33,6 +39,7 @@ __all__ = [
     "design_notes",
     "implementable",  # re-exported from implement.forms
     "recommend",
+    "rule_series",
 ]
 
 #: the robustness target when the design sets none: Ms <= 2 bounds the gain margin below by
@@ -63,10 +70,23 @@ def classical_controllers(
         out[name] = {
             "gains": dict(zip(("Kp", "Ki", "Kd"), gains, strict=True)),
             "standard": standard_form(*gains),
+            "series": rule_series(plant, name, gains, simc_tau_c),
             "measures": {"stable": ev.stable, **ev.measures, "exact": ev.exact},
         }
     out.update({name: {"gains": None, "reason": why} for name, why in absent.items()})
     return out
+
+
+def rule_series(
+    plant: SOPTD, name: str, gains: Sequence[float], simc_tau_c: float | None = None
+) -> dict[str, float] | None:
+    """The series (cascade) form of a rule's gains, ``None`` where the zeros are complex;
+    SIMC's as Skogestad tabulates it (his ``Kc, tauI, tauD`` on the lags)."""
+    if name == "SIMC":
+        simc = simc_settings(plant, simc_tau_c)
+        if simc["form"] == "series":
+            return {"Kc": simc["Kc"], "Ti": simc["tauI"], "Td": simc["tauD"]}
+    return series_form(*gains)
 
 
 def _finite(v: Any) -> float:

@@ -182,6 +182,7 @@ def test_reduce_records_the_first_order_model_and_compare_uses_it(tmp_path):
     assert got["controllers"]["SIMC"]["series"] == pytest.approx(
         {"Kc": 2 / 1.54, "Ti": 2.0, "Td": 1.2}
     )
+    assert got["design"]["classical"]["SIMC"]["series"] == got["controllers"]["SIMC"]["series"]
     tight = run("compare", "--model", str(model), "--samples", "2000", "--no-progress")
     assert "series form: Kc 1.2987" in tight.stdout, tight.stdout
     assert f"recommended  {got['recommended']['controller']}:" in tight.stdout

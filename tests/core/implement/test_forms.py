@@ -167,6 +167,11 @@ def test_the_discrete_controller_says_where_its_poles_are():
     ringing = convert(1.0, 1.0, 1.0, Ts=0.1)["warnings"]
     assert any("rings at the Nyquist frequency: a pole at z = -1" in w for w in ringing)
     assert convert(1.0, 1.0, 1.0, N=10, Ts=0.01)["warnings"] == []
+    # a PI by Tustin: its pole at z = -1 is cancelled by a zero (b = (z + 1)(...)), no warning
+    assert convert(1.0, 0.5, 0.0, Ts=0.1)["warnings"] == []
+    # forward Euler at Ts = 2 Tf puts the filter's pole at z = 1 - Ts/Tf = -1: says which
+    edge = convert(1.0, 0.5, 0.2, Tf=0.1, Ts=0.2, method="forward")["warnings"]
+    assert any("z = -1" in w and "forward Euler at Ts = 2 Tf" in w for w in edge), edge
     # a filter faster than half the sample period
     fast = convert(1.0, 1.0, 1.0, Tf=0.01, Ts=0.1)["warnings"]
     assert any("faster than half the sample period" in w for w in fast)
