@@ -180,9 +180,17 @@ def format_design(result: DesignResult) -> str:
     lines += [
         "  (s1..s4: Kp from the matched coefficient of s^1..s^4, docs/method.md §6)",
         "",
-        "robust controllers (centroid of the selected expression's kept samples; measures "
-        "with the true delay)",
-        *_table(ROBUST_COLUMNS, [_robust_row(pt, doc) for pt in cfg.pole_types]),
+        "robust controllers (the centroid of the selected expression's "
+        + (
+            "kept samples, or the kept point nearest it where the centroid misses the targets"
+            if cfg.targets
+            else "stable samples"
+        )
+        + "; measures with the true delay)",
+        *_table(
+            [*ROBUST_COLUMNS[:-2], "kept" if cfg.targets else "stable", "modes", "from"],
+            [_robust_row(pt, doc) for pt in cfg.pole_types],
+        ),
     ]
     for pt in cfg.pole_types:
         r = doc["robust"][pt]
@@ -191,7 +199,8 @@ def format_design(result: DesignResult) -> str:
             lines.append(f"  {pt}: {kept}")
         if r is not None and r.get("robust_source") == "nearest_kept_point":
             lines.append(
-                f"  {pt}: the centroid misses the targets; this is the kept point nearest to it"
+                f"  {pt}: the centroid misses the targets; this is the kept point nearest to it "
+                "(from: nearest)"
             )
         if r is not None and not implementable(r.get("standard")):
             lines.append(f"  {pt}: negative Kc, Ti or Td: not a standard-form PID a plant can run")
@@ -230,7 +239,7 @@ ROBUST_COLUMNS = ["pole type", "expr", "Kp", "Ki", "Kd", "Kc", "Ti", "Td", "Ms",
 def _robust_row(pt: str, doc: dict[str, Any]) -> list[str]:
     r = doc["robust"][pt]
     if r is None:
-        return [pt, *["-"] * 13]
+        return [pt, *["-"] * 14]
     st, ex = r.get("standard") or {}, r["measures"]["exact"]
     return [
         pt,
@@ -243,6 +252,7 @@ def _robust_row(pt: str, doc: dict[str, Any]) -> list[str]:
         "stable" if ex.get("stable") else "UNSTABLE",
         str(r["n_stable"]),
         str(len(r["modes"])),
+        "nearest" if r.get("robust_source") == "nearest_kept_point" else "centroid",
     ]
 
 
@@ -340,9 +350,12 @@ def format_comparison(plant: SOPTD, doc: dict[str, Any]) -> str:
     """The text of ``pidpole compare``: one row per controller, the series forms of SIMC, the
     recommendation and the notes."""
     head = ["controller", "Kp", "Ki", "Kd", "Kc", "Ti", "Td", "Ms", "Pm", "Gm", "exact",
-            "IAE_sp", "IAE_ld", "Jinfu", "dmax"]  # fmt: skip
+            "IAE_sp", "IAE_ld", "Jinfu", "dmax", "from"]  # fmt: skip
+    robust = doc["design"]["robust"]
     rows = []
     for name, row in doc["controllers"].items():
+        r = robust.get(name.removeprefix("robust-")) if name.startswith("robust-") else None
+        source = (r or {}).get("robust_source", "centroid") if r is not None else "rule"
         g, m, st = row["gains"], row["measures"], row.get("standard") or {}
         ex = m["exact"]
         rows.append(
@@ -354,12 +367,14 @@ def format_comparison(plant: SOPTD, doc: dict[str, Any]) -> str:
                 "stable" if ex.get("stable") else "UNSTABLE",
                 *(_num(m.get(k)) for k in ("IAE_sp", "IAE_ld", "Jinfu")),
                 f"{100 * row['max_allowable_perturbation']['pade']:.0f}%",
+                "nearest" if source == "nearest_kept_point" else source,
             ]
         )
     lines = [f"plant   {plant}", *_table(head, rows)]
     lines.append(
         "  (Ms, Pm, Gm with the true delay; IAE and Jinfu on the Padé-3 loop; dmax: maximum "
-        "allowable perturbation of L, T, zeta)"
+        "allowable perturbation of L, T, zeta; from: the robust design's centroid, the kept "
+        "point nearest it, or a classical rule)"
     )
     for name, row in doc["controllers"].items():
         if not implementable(row.get("standard"), pi=row["gains"]["Kd"] == 0):

@@ -96,14 +96,16 @@ def test_table_output_says_what_decides_with_the_json_documents_numbers():
     lines = out.stdout.splitlines()
     at = next(i for i, ln in enumerate(lines) if ln.strip().startswith("pole type  expr"))
     head = lines[at].split()
-    assert head[3:] == ["Kp", "Ki", "Kd", "Kc", "Ti", "Td", "Ms", "Pm", "Gm", "exact", "kept",
-                        "modes"]  # fmt: skip
+    assert head[3:] == ["Kp", "Ki", "Kd", "Kc", "Ti", "Td", "Ms", "Pm", "Gm", "exact", "stable",
+                        "modes", "from"]  # fmt: skip
+    assert "centroid of the selected expression's stable samples" in out.stdout
     for pt, r in doc["robust"].items():
         row = next(ln.split() for ln in lines[at:] if ln.strip().startswith(f"{pt} "))
         # pole type, expr, Kp Ki Kd, Kc Ti Td, Ms Pm Gm, exact, kept, modes
         assert float(row[2]) == pytest.approx(r["Kp"], rel=1e-4)
         assert float(row[8]) == pytest.approx(r["measures"]["exact"]["Ms"], rel=5e-3)
         assert row[11] == ("stable" if r["measures"]["exact"]["stable"] else "UNSTABLE")
+        assert row[14] == "centroid"
         negative = r["standard"]["Kc"] < 0 or r["standard"]["Ti"] < 0 or r["standard"]["Td"] < 0
         flagged = f"{pt}: negative Kc, Ti or Td" in out.stdout
         assert flagged == negative, pt
@@ -235,3 +237,20 @@ def test_an_absolute_box_on_a_slow_plant_is_noted_and_a_model_is_sampled_at_its_
     model.write_text(json.dumps({"plant": slow.to_dict()}), encoding="utf-8")
     by_model = run("design", "--model", str(model), "--samples", "2000", "--json")
     assert json.loads(by_model.stdout)["box_scale"] == "plant", by_model.stderr
+
+
+def test_the_text_says_when_the_controller_is_the_kept_point_nearest_the_centroid(monkeypatch):
+    from pidpole_core.cli.design import format_design
+    from pidpole_core.tuning.pipeline import reduction
+
+    # the centroid made to miss the target: the design falls back to the nearest kept point
+    monkeypatch.setattr(reduction, "_meets_targets", lambda config, summary: False)
+    res = design(test_bench()["G5"], 50_000, 1, preset="published", max_ms=1.6)
+    text = format_design(res).splitlines()
+    assert any("or the kept point nearest it where the centroid misses" in ln for ln in text)
+    at = next(i for i, ln in enumerate(text) if ln.strip().startswith("pole type  expr"))
+    assert text[at].split()[-3:] == ["kept", "modes", "from"]
+    for pt, r in res.robust.items():
+        row = next(ln.split() for ln in text[at:] if ln.strip().startswith(f"{pt} "))
+        assert row[-1] == ("nearest" if r["robust_source"] == "nearest_kept_point" else "centroid")
+    assert sum("this is the kept point nearest to it" in ln for ln in text) == 3

@@ -189,6 +189,12 @@ def test_reduce_records_the_first_order_model_and_compare_uses_it(tmp_path):
     # every column apart, whatever the numbers' width
     row = next(ln for ln in tight.stdout.splitlines() if ln.strip().startswith("AMIGO "))
     assert float(row.split()[1]) == pytest.approx(kc, rel=1e-4)
+    assert row.split()[-1] == "rule"  # the "from" column: a classical rule
+    robust_rows = [
+        ln.split() for ln in tight.stdout.splitlines() if ln.strip().split(" ")[0] in
+        ("robust-complex", "robust-real", "robust-mixed")
+    ]  # fmt: skip
+    assert robust_rows and all(r[-1] in ("centroid", "nearest") for r in robust_rows)
     smooth = run(
         "compare", "--model", str(model), "--samples", "2000", "--no-progress",
         "--simc-tauc", "1.54", "--json",
