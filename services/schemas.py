@@ -17,6 +17,7 @@ from pydantic import (
     Discriminator,
     Field,
     Tag,
+    ValidationInfo,
     field_validator,
     model_validator,
 )
@@ -63,7 +64,6 @@ class PlantIn(StrictModel):
         json_schema_extra={"examples": [{"name": "G5"}, {"K": 1, "L": 1, "T": 1, "zeta": 1}]},
     )
 
-    name: str | None = Field(None, max_length=64, description="test-bench plant G1..G9")
     K: float | None = Field(
         None,
         ge=-1e12,
@@ -97,12 +97,24 @@ class PlantIn(StrictModel):
         "FOPTD fit, reduce's for a higher-order plant): AMIGO, IMC and SIMC-PI use it rather "
         "than reducing the SOPTD model a second time",
     )
+    # after the parameters: whether it names a bench plant or labels the user's depends on them
+    name: str | None = Field(
+        None,
+        max_length=64,
+        description="alone: a test-bench plant G1..G9; with K, L, T, zeta: your name for the "
+        "plant (the titles and lists show it)",
+    )
 
     @field_validator("name")
     @classmethod
-    def _known(cls, v: str | None) -> str | None:
+    def _known(cls, v: str | None, info: ValidationInfo) -> str | None:
         if v is None:
             return v
+        if any(info.data.get(k) is not None for k in ("K", "L", "T", "zeta")):
+            label = " ".join(v.split())  # the user's name for it, on one line
+            if not label or not label.isprintable():
+                raise ValueError("a plant's name must be printable text")
+            return label
         name = {k.lower(): k for k in _BENCH}.get(v.strip().lower())  # "g5" is G5
         if name is None:
             raise ValueError(f"unknown plant {short(v)}; choose one of {', '.join(_BENCH)}")
@@ -127,11 +139,10 @@ class PlantIn(StrictModel):
     @model_validator(mode="after")
     def _one_form(self) -> PlantIn:
         params = [self.K, self.L, self.T, self.zeta]
-        if self.name is not None:
-            if any(p is not None for p in params):
-                raise ValueError("give either name or K, L, T, zeta, not both")
+        if self.name is not None and self.name in _BENCH and all(p is None for p in params):
+            pass  # a bench plant
         elif any(p is None for p in params):
-            raise ValueError("a plant needs a name or all of K, L, T, zeta")
+            raise ValueError("a plant needs a bench name or all of K, L, T, zeta")
         elif not 1e-9 <= abs(self.K or 0.0) * (self.T or 0.0) ** 2 <= 1e9:
             # beyond it the loop's coefficients leave the range the numerics are tested on
             raise ValueError("the steady-state gain |K T^2| must be within [1e-9, 1e9]")
@@ -149,13 +160,13 @@ class PlantIn(StrictModel):
     def with_notes(self) -> tuple[SOPTD, list[str]]:
         """The plant a design takes and what the delay floor changed
         (:func:`pidpole_core.plants.delay_floor.floor_delay`)."""
-        if self.name is not None:
+        K, L, T, zeta = self.K, self.L, self.T, self.zeta
+        if K is None or L is None or T is None or zeta is None:
+            if self.name is None:  # _one_form rules it out
+                raise ValueError("a plant needs a bench name or all of K, L, T, zeta")
             plant = _BENCH[self.name]
         else:
-            K, L, T, zeta = self.K, self.L, self.T, self.zeta
-            if K is None or L is None or T is None or zeta is None:  # _one_form rules it out
-                raise ValueError("a plant needs a name or all of K, L, T, zeta")
-            plant = SOPTD(K, L, T, zeta)
+            plant = SOPTD(K, L, T, zeta, name=self.name)
         if self.foptd is not None:
             f = self.foptd
             plant = replace(plant, foptd=(f.dc_gain, f.T, f.L))

@@ -1,5 +1,5 @@
 // pidpole's page: the HTTP API of this server, nothing else (no CDN, no build step).
-import { fmt } from "./format.js";
+import { capText, fmt, ticks } from "./format.js";
 
 const $ = (id) => document.getElementById(id);
 const KEY = "pidpole.api-key";
@@ -101,6 +101,8 @@ function plantOfForm() {
   if (p && ["K", "L", "T", "zeta"].every((k) => Number(values[k]) === p[k])) return { name };
   const plant = {};
   for (const [k, v] of Object.entries(values)) plant[k] = v === "" ? null : Number(v);
+  const label = $("plant-name").value.trim();
+  if (label) plant.name = label; // the user's name for a plant given by its parameters
   // the identified model, unchanged: its data's interval floors the delay
   if (identified && ["K", "L", "T", "zeta"].every((k) => plant[k] === identified.plant[k])) {
     plant.sample_interval = identified.sample_interval;
@@ -218,6 +220,8 @@ async function certifyIdentified() {
   show("certify-error");
   const plant = { ...identified.plant, sample_interval: identified.sample_interval };
   if (identified.foptd) plant.foptd = identified.foptd;
+  const label = $("plant-name").value.trim();
+  plant.name = label || null;
   const body = { plant, region: "ci95", intervals: { structure: identified.structure, ci95: identified.ci95 } };
   if ($("certify-max-ms").value.trim() !== "") body.max_ms = Number($("certify-max-ms").value);
   $("certify-ci95").disabled = true;
@@ -289,15 +293,6 @@ function svgEl(tag, attrs = {}, text) {
 }
 
 // about n round tick values within [lo, hi] (steps of 1, 2 or 5 times a power of ten)
-function ticks(lo, hi, n = 5) {
-  if (!(hi > lo)) return [lo];
-  const raw = (hi - lo) / n, p = 10 ** Math.floor(Math.log10(raw));
-  const step = [1, 2, 5, 10].map((f) => f * p).find((v) => v >= raw);
-  const out = [];
-  for (let v = Math.ceil(lo / step) * step; v <= hi + step * 1e-9; v += step) out.push(Math.abs(v) < step * 1e-9 ? 0 : v);
-  return out;
-}
-
 function axes(svg, W, H, m, x0, x1, y0, y1, xlabel, ylabel) {
   svg.append(svgEl("rect", { x: m.l, y: m.t, width: W - m.l - m.r, height: H - m.t - m.b, fill: "none", stroke: "#c3c9d5" }));
   svg.append(svgEl("text", { x: (W + m.l) / 2, y: H - 6, "text-anchor": "middle", "font-size": 12 }, xlabel));
@@ -343,11 +338,13 @@ async function drawRegion(jobId, doc) {
   if (!robust) { $("region").append(el("p", {}, `no stable sample for ${pt} poles`)); return; }
   const page = await api(`/v1/jobs/${jobId}/points?pole_type=${pt}&limit=3000`);
   // the gains' units follow Kp's (the plant's input per output unit): Ki per second, Kd seconds
-  const units = { Ki: "Ki (Kp units / s)", Kd: "Kd (Kp units · s)" };
+  const units = { Kp: "Kp (input per output unit)", Ki: "Ki (Kp units / s)", Kd: "Kd (Kp units · s)" };
   const names = page.columns.map((c) => units[c] || c);
   const centre = [null, null, null, robust.Kp, robust.Ki, robust.Kd];
   for (const [a, b] of [[3, 4], [3, 5], [4, 5]]) $("region").append(scatter(page.items, a, b, names, centre));
-  $("region").append(el("p", {}, `${page.items.length} of ${page.total} stable samples; ★ the robust controller (centroid)`));
+  const target = targetText(doc);
+  const what = target ? `samples kept by ${target}` : "stable samples";
+  $("region").append(el("p", { id: "region-caption" }, `${page.items.length} of ${page.total} ${what}; ★ the robust controller (${sourceText(robust)})`));
 }
 
 const COLORS = ["#1f6feb", "#d1242f", "#1a7f37", "#9a6700", "#8250df"];
@@ -426,10 +423,19 @@ const CSV_CAP = 100000; // the points route's largest page
 // the CSV of the chosen pole type's stable points, and what the link leaves out
 function csvLink(jobId, doc, pt) {
   $("link-csv").href = `/v1/jobs/${jobId}/points?format=csv&pole_type=${pt}&limit=${CSV_CAP}`;
-  const n = doc.robust[pt] ? doc.robust[pt].n_stable : 0;
-  $("csv-cap").textContent = n > CSV_CAP
-    ? `(${pt} poles: the first ${CSV_CAP.toLocaleString("en-US")} of ${n.toLocaleString("en-US")} rows; page through /v1/jobs/{id}/points with offset for the rest)`
-    : `(${pt} poles: all ${n.toLocaleString("en-US")} rows)`;
+  $("csv-cap").textContent = capText(pt, doc.robust[pt] ? doc.robust[pt].n_stable : 0, CSV_CAP);
+}
+
+// "Ms ≤ 1.6 and Pm ≥ 40°" for a design to a robustness target, "" without one
+function targetText(doc) {
+  const parts = [];
+  if (doc.max_ms !== null && doc.max_ms !== undefined) parts.push(`Ms ≤ ${fmt(doc.max_ms, 4)}`);
+  if (doc.min_pm !== null && doc.min_pm !== undefined) parts.push(`Pm ≥ ${fmt(doc.min_pm, 4)}°`);
+  return parts.join(" and ");
+}
+
+function sourceText(r) {
+  return r.robust_source === "nearest_kept_point" ? "kept point nearest the centroid" : "centroid";
 }
 
 function renderResult(jobId, doc) {
@@ -442,14 +448,20 @@ function renderResult(jobId, doc) {
   // what was designed differently from the request (a delay below half the data's interval)
   $("result-notes").replaceChildren(...(doc.notes || []).map((n) => el("p", { class: "warning" }, `note: ${n}`)));
   renderRecommendation(doc);
+  // with a target the table holds the kept samples' centroids (or the kept point nearest one)
+  const target = targetText(doc);
+  $("robust-heading").textContent = target
+    ? `Robust controllers (centroid of the samples kept by ${target} with the true delay, or the kept point nearest it)`
+    : "Robust controllers (centroid of the stable samples)";
+  $("robust-count").textContent = target ? "kept samples" : "stable samples";
   const body = $("robust").tBodies[0];
   body.replaceChildren(...doc.pole_types.map((pt) => {
     const r = doc.robust[pt];
-    if (!r) return el("tr", {}, el("td", {}, pt), el("td", { colspan: 14 }, "no stabilising sample: try the published box, more samples or wider ranges"));
+    if (!r) return el("tr", {}, el("td", {}, pt), el("td", { colspan: 15 }, target ? `no sample meets ${target}: a looser target, the published box or more samples` : "no stabilising sample: try the published box, more samples or wider ranges"));
     const m = r.measures || {}, ex = m.exact || {}, st = r.standard || {};
     return el("tr", {}, el("td", {}, pt), el("td", {}, doc.selected[pt]),
       ...[r.Kp, r.Ki, r.Kd, st.Kc, st.Ti, st.Td].map((v) => el("td", {}, fmt(v))),
-      el("td", {}, r.n_stable), el("td", {}, fmt(ex.Ms ?? m.Ms, 3)), el("td", {}, fmt(ex.Pm ?? m.Pm, 3)),
+      el("td", {}, r.n_stable), el("td", {}, sourceText(r)), el("td", {}, fmt(ex.Ms ?? m.Ms, 3)), el("td", {}, fmt(ex.Pm ?? m.Pm, 3)),
       el("td", {}, fmt(ex.Gm ?? m.Gm, 3)), el("td", {}, fmt(ex.stable)),
       el("td", positive(st) ? {} : { class: "warning" }, positive(st) ? "yes" : "no: negative Kc, Ti or Td"),
       el("td", {}, ...[["c", "C"], ["st", "ST"], ["python", "Python"]].flatMap(([f, label], i) => [
@@ -492,7 +504,8 @@ async function followJob(jobId) {
     }
     const plant = job.request.plant;
     // a bench plant by its name; any other by its parameters (an identified one says so)
-    const what = plant.name || `${plant.sample_interval ? "identified model" : "plant"} K ${fmt(plant.K)}, L ${fmt(plant.L)}, T ${fmt(plant.T)}, ζ ${fmt(plant.zeta)}`;
+    const params = `${plant.sample_interval ? "identified model" : "plant"} K ${fmt(plant.K)}, L ${fmt(plant.L)}, T ${fmt(plant.T)}, ζ ${fmt(plant.zeta)}`;
+    const what = plant.K === undefined || plant.K === null ? plant.name : plant.name ? `${plant.name} (${params})` : params;
     $("job-title").textContent = `Job ${jobId.slice(0, 8)}: ${what}, ${job.request.samples} samples`;
     $("job-status").textContent = `${job.status}: ${job.progress.done} of ${job.progress.total} shards sampled`;
     $("job-progress").max = job.progress.total;
@@ -628,6 +641,8 @@ async function followCertification(runId) {
       show("cert-error", err);
       return;
     }
+    const p = (run.request || {}).plant || {};
+    if (p.name) $("cert-title").textContent = `Certification ${runId.slice(0, 8)}: ${p.name}`;
     $("cert-status").textContent = `${run.status}: ${run.progress.done} of ${run.progress.total} pieces done (more follow as the search goes on)`;
     $("cert-progress").max = run.progress.total;
     $("cert-progress").value = run.progress.done;

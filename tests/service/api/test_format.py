@@ -9,6 +9,7 @@ import shutil
 import subprocess
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from tests.helpers import require
@@ -56,3 +57,50 @@ def test_numbers_keep_their_exponents():
 def test_the_cases_are_the_numbers_they_print(x, digits, want):
     # the hand-written expectations read back as the numbers to their digits
     assert float(want) == pytest.approx(float(f"{x:.{digits}g}"), rel=1e-12)
+
+
+def _node(script: str) -> list:
+    node = shutil.which("node")
+    require(node is not None, "Node.js runs the page's formatter")
+    assert node is not None
+    out = subprocess.run(
+        [node, "--input-type=module", "-e", script], capture_output=True, text=True, timeout=60
+    )
+    assert out.returncode == 0, out.stderr
+    return [json.loads(line) for line in out.stdout.splitlines()]
+
+
+def test_axis_ticks_are_round_at_least_four_and_inside_the_range():
+    # ranges of every size, the data of a gain of 1e-10 among them; reference: a tick is k
+    # times a step of 1, 2 or 5 times a power of ten, and [lo, hi] holds it
+    rng = np.random.default_rng(5)
+    ranges = []
+    for _ in range(200):
+        scale = 10.0 ** rng.uniform(-12, 12)
+        lo = rng.uniform(-5, 5) * scale
+        ranges.append([lo, lo + rng.uniform(1e-3, 10) * scale])
+    ranges += [[1.5e-10, 5.5e-10], [0.0, 1.0], [-1.0, 1.0], [2.1e-10, 4.1e-10]]
+    script = (
+        f"import {{ ticks }} from {json.dumps(FORMAT.as_uri())};\n"
+        f"console.log(JSON.stringify({json.dumps(ranges)}.map(([a, b]) => ticks(a, b))));\n"
+    )
+    [got] = _node(script)
+    for (lo, hi), t in zip(ranges, got, strict=True):
+        span = hi - lo
+        assert 4 <= len(t) <= 12, (lo, hi, t)
+        assert all(lo - 1e-6 * span <= v <= hi + 1e-6 * span for v in t), (lo, hi, t)
+        step = t[1] - t[0]
+        mantissa = step / 10 ** np.floor(np.log10(step))
+        assert min(abs(mantissa - m) for m in (1, 2, 5, 10)) < 1e-6, (lo, hi, step)
+        assert np.allclose(np.diff(t), step, rtol=1e-6)
+
+
+def test_the_csv_links_cap_is_stated():
+    script = (
+        f"import {{ capText }} from {json.dumps(FORMAT.as_uri())};\n"
+        "console.log(JSON.stringify([capText('real', 250000, 100000), capText('mixed', 116,"
+        " 100000)]));\n"
+    )
+    [(capped, whole)] = _node(script)
+    assert capped.startswith("(real poles: the first 100,000 of 250,000 rows;")
+    assert whole == "(mixed poles: all 116 rows)"

@@ -590,3 +590,25 @@ def test_a_slow_plant_at_plant_scale_equals_the_library_and_absolute_is_noted(sq
     assert without_timing(docs[0]) == without_timing(jsonable(lib.to_dict()))
     assert sum(docs[0]["counts"]["real"].values()) > 0
     assert any("--box-scale plant" in n for n in docs[1]["notes"])
+
+
+def test_a_plant_given_by_its_parameters_takes_the_users_name(sqlite_url):
+    plant = {"K": 1.0, "L": 1.0, "T": 1.0, "zeta": 1.0}
+    with client_for(sqlite_url) as c:
+        r = c.post("/v1/jobs", json={**SMALL, "plant": {**plant, "name": "  TIC-101\n jacket "}})
+        assert r.status_code == 202, r.text
+        assert r.json()["request"]["plant"]["name"] == "TIC-101 jacket"
+        assert wait(c, r.json()["id"])["status"] == "succeeded"
+        assert (
+            c.get(f"/v1/jobs/{r.json()['id']}/result").json()["plant"]["name"] == "TIC-101 jacket"
+        )
+        # alone, a name is a bench plant's; part of the parameters is no plant
+        alone = c.post("/v1/jobs", json={**SMALL, "plant": {"name": "TIC-101"}})
+        assert alone.status_code == 422 and alone.json()["detail"][0]["loc"][:3] == [
+            "body", "plant", "name"]  # fmt: skip
+        part = c.post("/v1/jobs", json={**SMALL, "plant": {"name": "x", "K": 1.0}})
+        assert part.status_code == 422
+        twice = c.post(
+            "/v1/studies", json={"plants": [{**plant, "name": "A"}, {**plant, "name": "A"}]}
+        )
+        assert twice.status_code == 422 and "A given more than once" in twice.text

@@ -142,6 +142,9 @@ def test_a_job_submitted_through_the_form_shows_the_apis_robust_gains(live, brow
         for cell, key in zip(cells[2:5], ("Kp", "Ki", "Kd"), strict=True):
             assert float(cell) == pytest.approx(robust[key], rel=5e-4), (key, cell)
         assert int(cells[8]) == robust["n_stable"]
+        assert cells[9] == "centroid"
+    heading = browser.find_element(By.ID, "robust-heading").text
+    assert heading == "Robust controllers (centroid of the stable samples)"
     # the stable region: three projections of the API's points
     wait_for(browser, lambda: len(browser.find_elements(By.CSS_SELECTOR, "#region svg")) == 3)
     dots = browser.find_elements(By.CSS_SELECTOR, "#region svg:first-child circle")
@@ -276,6 +279,65 @@ def test_an_identified_model_is_certified_over_its_intervals_from_the_page(live,
     rules = browser.find_elements(By.CSS_SELECTOR, "#cert-controllers tbody tr")[1:]
     assert {r.find_elements(By.TAG_NAME, "td")[0].text for r in rules} == set(doc["classical"])
     shot(browser, "certification")
+
+
+def test_a_named_plant_designed_to_a_target_says_kept_and_its_tiny_gains_keep_their_exponents(
+    live, browser
+):
+    from selenium.webdriver.common.by import By
+
+    # K 1e9 on G5's lags: the gains are G5's over 1e9, Ki ~ 3e-10, so every tick has an exponent
+    start_page(browser, live)
+    browser.find_element(By.CSS_SELECTOR, "#bench option[value='']").click()
+    for field, value in (("K", "1e9"), ("L", "1"), ("T", "1"), ("zeta", "1"),
+                         ("plant-name", "TIC-101 jacket"), ("samples", "50000"),
+                         ("max_ms", "1.6")):  # fmt: skip
+        type_into(browser, field, value)
+    browser.find_element(By.ID, "submit").click()
+    wait_for(browser, lambda: "/ui/jobs/" in browser.current_url)
+    wait_for(browser, lambda: state(browser) == "succeeded", timeout=120)
+    job_id = browser.current_url.rsplit("/", 1)[1]
+    result = httpx.get(f"{live}/v1/jobs/{job_id}/result").json()
+    assert result["plant"]["name"] == "TIC-101 jacket" and result["max_ms"] == 1.6
+    assert browser.find_element(By.ID, "job-title").text.startswith(
+        f"Job {job_id[:8]}: TIC-101 jacket (plant K 1e+9"
+    )
+    heading = browser.find_element(By.ID, "robust-heading").text
+    assert "samples kept by Ms ≤ 1.6 with the true delay" in heading, heading
+    assert browser.find_element(By.ID, "robust-count").text == "kept samples"
+    for row in browser.find_elements(By.CSS_SELECTOR, "#robust tbody tr"):
+        cells = [c.text for c in row.find_elements(By.TAG_NAME, "td")]
+        robust = result["robust"][cells[0]]
+        if robust is None:
+            continue
+        assert float(cells[3]) == pytest.approx(robust["Ki"], rel=5e-4)  # e.g. 3.0976e-10
+        assert "e-10" in cells[3] or "e-9" in cells[3] or "e-11" in cells[3], cells[3]
+        want = "centroid" if robust["robust_source"] == "centroid" else "kept point nearest"
+        assert cells[9].startswith(want)
+    wait_for(browser, lambda: len(browser.find_elements(By.CSS_SELECTOR, "#region svg")) == 3)
+    caption = browser.find_element(By.ID, "region-caption").text
+    assert "samples kept by Ms ≤ 1.6; ★ the robust controller" in caption, caption
+    # every tick label inside its figure, and a number inside the data's range
+    page = httpx.get(f"{live}/v1/jobs/{job_id}/points", params={"pole_type": "real",
+                                                               "limit": 3000}).json()  # fmt: skip
+    ki = [row[4] for row in page["items"]]
+    first = browser.find_element(By.CSS_SELECTOR, "#region svg:first-child")
+    ticks = [float(t.text) for t in first.find_elements(By.CSS_SELECTOR, "text.tick-y")]
+    span = max(ki) - min(ki)
+    assert len(ticks) >= 3 and all(min(ki) - 1e-3 * span <= v <= max(ki) + 1e-3 * span
+                                   for v in ticks), ticks  # fmt: skip
+    outside = browser.execute_script("""
+        const out = [];
+        for (const svg of document.querySelectorAll('#region svg')) {
+          const box = svg.getBoundingClientRect();
+          for (const t of svg.querySelectorAll('text')) {
+            const r = t.getBoundingClientRect();
+            if (r.left < box.left - 0.5 || r.right > box.right + 0.5) out.push(t.textContent);
+          }
+        }
+        return out;""")
+    assert outside == [], outside
+    shot(browser, "named-target")
 
 
 def test_a_fleet_submitted_from_the_page_is_a_sortable_table_of_its_loops(live, browser, tmp_path):
