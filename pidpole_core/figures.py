@@ -73,11 +73,17 @@ def plot_responses(
 ) -> Figure:
     """Set-point and load-disturbance responses (y and u) of several controllers (the options
     of :func:`pidpole_core.analysis.timeresp.responses`)."""
+    from .analysis.measures import evaluate
     from .analysis.timeresp import default_horizon, responses
 
     fig = _figure(10, 6.5)
     axes = fig.subplots(2, 2, sharex=True)
-    first = next(iter(controllers.values()))
+    # an unstable loop is said in its label; the horizon is the first stable one's
+    stable = {}
+    for name, gains in controllers.items():
+        ev = evaluate(plant, tuple(gains), pade_order=pade_order or 3)
+        stable[name] = bool(ev.stable if pade_order is not None else (ev.exact or {}).get("stable"))
+    first = next((g for n, g in controllers.items() if stable[n]), next(iter(controllers.values())))
     horizon = t_end or default_horizon(plant, first)
     model = "exact delay" if pade_order is None else f"Padé {pade_order}"
     for name, gains in controllers.items():
@@ -92,10 +98,11 @@ def plot_responses(
             anti_windup=anti_windup,
             tracking_time=tracking_time,
         )
-        axes[0, 0].plot(r.t, r.setpoint_y, label=name)
-        axes[1, 0].plot(r.t, r.setpoint_u, label=name)
-        axes[0, 1].plot(r.t, r.disturbance_y, label=name)
-        axes[1, 1].plot(r.t, r.disturbance_u, label=name)
+        label = name if stable[name] else f"{name}: UNSTABLE"
+        axes[0, 0].plot(r.t, r.setpoint_y, label=label)
+        axes[1, 0].plot(r.t, r.setpoint_u, label=label)
+        axes[0, 1].plot(r.t, r.disturbance_y, label=label)
+        axes[1, 1].plot(r.t, r.disturbance_u, label=label)
     titles = [
         ["set-point step: y", "load disturbance: y"],
         ["set-point step: u", "load disturbance: u"],

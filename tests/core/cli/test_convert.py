@@ -30,7 +30,22 @@ def test_convert_json_and_text():
         (["convert", "--gains", "1", "1", "1", "--filter-n", "5", "--filter-tf", "1"],
          "not allowed with"),
         (["convert", "--gains", "1", "1", "1", "--ts", "-1"], "--ts must be"),
+        # Ts = 1e300: the coefficients overflow (they printed as NaN once)
+        (["convert", "--gains", "1", "1", "1", "--ts", "1e300"], "--ts gives non-finite"),
     ],
 )  # fmt: skip
 def test_convert_bad_input_exit_2(args, fragment):
     assert_usage_error(run(*args), fragment)
+
+
+def test_a_filter_faster_than_half_the_sample_period_is_warned_of():
+    # Tf = Td / N = 1/10 = 0.1 s against Ts / 2 = 0.5 s
+    out = run("convert", "--gains", "1", "1", "1", "--ts", "1", "--filter-n", "10")
+    assert out.returncode == 0
+    assert (
+        "pidpole: warning: the derivative filter Tf = 0.1 is faster than half the sample "
+        "period (0.5)" in out.stderr
+    )
+    doc = json.loads(run("convert", "--gains", "1", "1", "1", "--ts", "1", "--filter-n", "10",
+                         "--json").stdout)  # fmt: skip
+    assert any("faster than half the sample period" in w for w in doc["warnings"])

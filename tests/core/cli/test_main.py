@@ -74,3 +74,22 @@ def test_the_first_run_says_it_compiles_the_kernel_and_the_second_does_not(tmp_p
     second = run(*args, env=env)
     assert "compiling" not in second.stderr
     assert json.loads(second.stdout)["counts"] == json.loads(first.stdout)["counts"]
+
+
+def test_a_mistyped_command_or_flag_gets_a_suggestion():
+    out = run("desgin", "--plant", "G5")
+    assert out.returncode == 2 and "did you mean 'design'?" in out.stderr, out.stderr
+    flag = run("design", "--plant", "G5", "--sampels", "10")
+    assert flag.returncode == 2 and "did you mean --samples?" in flag.stderr, flag.stderr
+
+
+def test_the_progress_of_a_design_to_a_target_names_the_filter(monkeypatch, capsys):
+    from pidpole_core.cli import _output, main
+
+    monkeypatch.setattr(_output.LineProgress.__init__, "__defaults__", (0.0, 0.0))  # no quiet time
+    assert main(["design", "--plant", "G5", "--samples", "200000", "--max-ms", "1.6"]) == 0
+    err = capsys.readouterr().err
+    assert "pidpole: sampling + target filter: " in err, err
+    assert main(["design", "--plant", "G5", "--samples", "200000"]) == 0
+    err = capsys.readouterr().err
+    assert "pidpole: sampling: " in err and "target filter" not in err

@@ -409,6 +409,10 @@ def test_convert_route_equals_the_library(sqlite_url):
         assert r.status_code == 422
         r = c.post("/v1/convert", json={**body, "ts": 0})
         assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "ts"]
+        # coefficients that overflow are refused, never answered as nulls (once a 200)
+        r = c.post("/v1/convert", json={**body, "ts": 1e300})
+        assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "ts"]
+        assert "non-finite" in r.json()["detail"][0]["msg"]
 
 
 def test_export_route_gives_the_librarys_code_in_each_format(sqlite_url):
