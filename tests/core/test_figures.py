@@ -1,3 +1,5 @@
+from typing import Any, cast
+
 import numpy as np
 import pytest
 
@@ -38,6 +40,10 @@ def test_bad_extension(tmp_path):
         save(plot_pole_zero(G, GAINS, orders=[1]), tmp_path / "x.gif")
 
 
+def _title(fig):
+    return cast(Any, fig)._suptitle  # the artist (get_suptitle gives only its text)
+
+
 def _texts(fig):
     return {t.get_text() for t in fig.findobj(lambda a: hasattr(a, "get_text"))}
 
@@ -52,7 +58,7 @@ def _inside(fig, artist):
 def test_the_responses_title_of_an_identified_model_fits_and_an_unstable_loop_is_said():
     model = SOPTD(5.339957672973645, 2.79667428285456, 0.9598727047093426, 15.827199689142743)
     fig = plot_responses(model, {"robust": (1.03, 0.0848, 1.41), "too hot": (20.0, 20.0, 20.0)})
-    assert _inside(fig, fig._suptitle), fig._suptitle.get_text()
+    assert _inside(fig, _title(fig)), _title(fig).get_text()
     labels = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
     assert labels == ["robust", "too hot: UNSTABLE"]
 
@@ -69,9 +75,9 @@ def test_the_region_legend_says_kept_for_a_target_and_sits_in_a_free_corner():
 
 def test_the_contours_title_names_the_plant_and_the_gains():
     fig = plot_contours(iso_performance(G, GAINS, n=4), "Ms", plant=G, gains=GAINS)
-    title = fig._suptitle.get_text()
+    title = _title(fig).get_text()
     assert str(G) in title and "Kp 0.9, Ki 0.45, Kd 1.1" in title, title
-    assert _inside(fig, fig._suptitle)
+    assert _inside(fig, _title(fig))
 
 
 def test_the_fit_figure_names_the_logs_columns_and_time_unit():
