@@ -68,7 +68,7 @@ def test_the_region_legend_says_kept_for_a_target_and_sits_in_a_free_corner():
     fig = plot_region(res.stable_points("real"), res.robust["real"], "G5 real",
                       samples_label="kept samples (Ms <= 1.6)")  # fmt: skip
     legend = fig.axes[0].get_legend()
-    assert [t.get_text() for t in legend.get_texts()][0] == "kept samples (Ms <= 1.6)"
+    assert legend.get_texts()[0].get_text() == "kept samples (Ms <= 1.6)"
     assert legend._loc == 2  # upper left of the 3-D panel, away from the projections
     assert _inside(fig, legend)
 
