@@ -10,6 +10,7 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from pidpole.services.schemas import PlantIn, PoleType, Range, StrictModel
+from pidpole_core.choices import EXPORT_NAME
 
 #: Job status as clients see it; the internal "reducing" step reads as "running"
 Status = Literal["queued", "running", "succeeded", "failed", "cancelled"]
@@ -293,6 +294,14 @@ class ExportIn(StrictModel):
     tracking_time: float | None = Field(None, gt=0, description="back-calculation Tt, seconds")
     format: Literal["c", "st", "python"] = "c"
     plant: str | None = Field(None, max_length=120, description="named in the code's header")
+    name: str = Field(
+        EXPORT_NAME,
+        pattern=r"^[A-Za-z][A-Za-z0-9_]{0,31}$",
+        description="the code's name: the C struct and functions, the ST block (upper case), "
+        "the Python class (CamelCase); two controllers in one program need two",
+    )
+    units: Literal["s", "min"] = Field("s", description="Ti, Td in the header: s or min")
+    proportional_band: bool = Field(False, description="also PB = 100/Kc in the header")
 
     @model_validator(mode="after")
     def _one_filter(self) -> ExportIn:

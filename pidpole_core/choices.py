@@ -45,3 +45,6 @@ ANTI_WINDUP = ("back-calculation", "conditional", "none")
 SCALINGS = ("none", "K", "dc_gain")
 #: how the term set of a tuning rule is chosen
 TERM_CHOICES = ("auto", "stated", "linear", "best")
+#: the generated code's default name (``pidpole export --name``): the C struct and functions;
+#: the ST block upper-cased, the Python class in CamelCase
+EXPORT_NAME = "pidpole_pid"

@@ -95,5 +95,8 @@ def export_controller(body: ExportIn, _owner: OwnerDep) -> PlainTextResponse:
         raise invalid(
             exc, FIELDS | {"u_limits": ("u_limits",), "tracking_time": ("tracking_time",)}
         ) from None
-    code = export_code(pid, body.format, plant=body.plant, command="POST /v1/export")
+    code = export_code(
+        pid, body.format, plant=body.plant, command="POST /v1/export", name=body.name,
+        units=body.units, proportional_band=body.proportional_band,
+    )  # fmt: skip
     return PlainTextResponse(code, media_type=MEDIA[body.format])

@@ -399,6 +399,12 @@ async function downloadCode(doc, pt, format) {
     plant: doc.plant.name || `K ${doc.plant.K}, L ${doc.plant.L}, T ${doc.plant.T}, zeta ${doc.plant.zeta}` };
   const n = Number($("export-n").value);
   if (n > 0) body.filter_n = n;
+  body.discretization = $("export-method").value;
+  body.anti_windup = $("export-aw").value;
+  const lo = $("export-lo").value.trim(), hi = $("export-hi").value.trim();
+  if (lo !== "" || hi !== "") body.u_limits = [lo === "" ? -1e300 : Number(lo), hi === "" ? 1e300 : Number(hi)];
+  const codeName = $("export-name").value.trim() || "pidpole_pid";
+  body.name = codeName;
   const headers = { "Content-Type": "application/json" };
   const key = localStorage.getItem(KEY);
   if (key) headers.Authorization = `Bearer ${key}`;
@@ -409,7 +415,7 @@ async function downloadCode(doc, pt, format) {
     try { const d = JSON.parse(text).detail; detail = Array.isArray(d) ? d.map((x) => `${x.loc.slice(1).join(".")}: ${x.msg}`).join("\n") : d; } catch { /* not JSON */ }
     throw new ApiError(response.status, detail);
   }
-  const name = { c: "pidpole_pid.h", st: "pidpole_pid.st", python: "pidpole_pid.py" }[format];
+  const name = `${codeName}${{ c: ".h", st: ".st", python: ".py" }[format]}`;
   const link = el("a", { href: URL.createObjectURL(new Blob([text], { type: "text/plain" })), download: name });
   document.body.append(link);
   link.click();

@@ -9,7 +9,7 @@ import shlex
 import sys
 from typing import Any
 
-from ..choices import ANTI_WINDUP, DISCRETIZATIONS, POLE_TYPES
+from ..choices import ANTI_WINDUP, DISCRETIZATIONS, EXPORT_NAME, POLE_TYPES, TIME_UNITS
 from ._args import UsageError, add_gains_argument, gains_from_args
 
 
@@ -26,9 +26,25 @@ def add_commands(sub: Any) -> None:
     x.add_argument(
         "--from-design",
         metavar="DOC.json",
-        help="take the robust controller of a 'pidpole design --json' document",
+        help="take the controller of a 'pidpole design --json' or 'compare --json' document "
+        "(its --pole-type robust controller) or of a 'certify --json' document (the certified "
+        "one)",
     )
     x.add_argument("--pole-type", choices=POLE_TYPES, default="real", help="with --from-design")
+    x.add_argument("--plant", metavar="NAME", help="the plant, named in the code's header")
+    x.add_argument(
+        "--model", metavar="MODEL.json", help="the identified model, named in the code's header"
+    )
+    x.add_argument(
+        "--name",
+        default=EXPORT_NAME,
+        help="the code's name: C struct and functions, the ST block (upper case), the Python "
+        f"class (CamelCase); two controllers in one program need two ({EXPORT_NAME})",
+    )
+    x.add_argument("--units", choices=TIME_UNITS, default="s", help="Ti, Td in the header (s)")
+    x.add_argument(
+        "--proportional-band", action="store_true", help="also give PB = 100/Kc in the header"
+    )
     f = x.add_mutually_exclusive_group()
     f.add_argument("--filter-n", type=float, metavar="N", help="derivative filter Tf = Td / N")
     f.add_argument("--filter-tf", type=float, metavar="TF", help="derivative filter Tf (s)")
@@ -51,30 +67,63 @@ def add_commands(sub: Any) -> None:
     x.set_defaults(func=cmd_export)
 
 
+def _plant_text(plant: dict[str, Any]) -> str:
+    name = plant.get("name")
+    params = ", ".join(f"{k} {plant[k]:.6g}" for k in ("K", "L", "T", "zeta") if k in plant)
+    return f"{name} ({params})" if name and params else (name or params)
+
+
 def _gains(args: argparse.Namespace) -> tuple[tuple[float, float, float], str | None]:
+    plant: str | None = None
+    if args.model is not None or args.plant is not None:
+        from ..plants.delay_floor import model_plant
+        from ..plants.plant import test_bench
+
+        if args.model is not None and args.plant is not None:
+            raise UsageError("give --plant or --model, not both")
+        if args.plant is not None:
+            bench = {k.lower(): v for k, v in test_bench().items()}
+            if args.plant.strip().lower() not in bench:
+                raise UsageError(f"unknown plant {args.plant!r}; choose one of G1..G9")
+            plant = _plant_text(bench[args.plant.strip().lower()].to_dict())
+        else:
+            try:
+                with open(args.model, encoding="utf-8") as fh:
+                    plant = _plant_text(model_plant(json.load(fh)).to_dict())
+            except OSError as exc:
+                raise UsageError(f"--model {args.model}: {exc.strerror or exc}") from None
+            except (ValueError, KeyError, TypeError) as exc:
+                raise UsageError(f"--model {args.model}: not a model document ({exc})") from None
     if args.from_design is not None:
         if args.gains is not None:
             raise UsageError("give --gains or --from-design, not both")
-        try:
-            with open(args.from_design, encoding="utf-8") as fh:
-                doc = json.load(fh)
-            robust = doc["robust"][args.pole_type]
-            plant = doc.get("plant") or {}
-        except OSError as exc:
-            raise UsageError(f"--from-design {args.from_design}: {exc.strerror or exc}") from None
-        except (ValueError, KeyError, TypeError) as exc:
-            raise UsageError(
-                f"--from-design {args.from_design}: not a design document ({exc})"
-            ) from None
-        if robust is None:
-            raise UsageError(f"--from-design: the design has no {args.pole_type} controller")
-        name = plant.get("name") or ", ".join(
-            f"{k} {plant[k]:.6g}" for k in ("K", "L", "T", "zeta") if k in plant
-        )
-        return (robust["Kp"], robust["Ki"], robust["Kd"]), name
+        gains, named = _from_document(args.from_design, args.pole_type)
+        return gains, plant or named
     if args.gains is None:
         raise UsageError("give --gains KP KI KD or --from-design DOC.json")
-    return gains_from_args(args), None
+    return gains_from_args(args), plant
+
+
+def _from_document(path: str, pole_type: str) -> tuple[tuple[float, float, float], str]:
+    """The controller of a design, comparison or certification document, and its plant."""
+    try:
+        with open(path, encoding="utf-8") as fh:
+            doc = json.load(fh)
+        if "certified" in doc and "gains" in doc:  # a certification: its controller
+            g, plant = doc["gains"], doc.get("nominal_plant") or {}
+        else:
+            design = doc.get("design", doc)  # a comparison holds its design
+            g, plant = design["robust"][pole_type], design.get("plant") or {}
+            if g is None:
+                raise UsageError(f"--from-design: the design has no {pole_type} controller")
+        gains = (float(g["Kp"]), float(g["Ki"]), float(g["Kd"]))
+    except OSError as exc:
+        raise UsageError(f"--from-design {path}: {exc.strerror or exc}") from None
+    except (ValueError, KeyError, TypeError, AttributeError) as exc:
+        raise UsageError(
+            f"--from-design {path}: not a design, comparison or certification document ({exc})"
+        ) from None
+    return gains, _plant_text(plant)
 
 
 def cmd_export(args: argparse.Namespace) -> int:
@@ -100,14 +149,20 @@ def cmd_export(args: argparse.Namespace) -> int:
     # what convert says of this discrete controller (an unstable or ringing pole, a filter
     # faster than half the sample period) holds for the exported one
     checked = convert(*gains, Tf=pid.Tf, Ts=pid.Ts, method=pid.method)
-    for warning in checked["warnings"]:
+    for warning in [*checked["warnings"], *pid.warnings]:
         text = warning.replace("filter_n or filter_tf", "--filter-n or --filter-tf")
         print(f"pidpole: warning: {text}", file=sys.stderr)
     if args.simulate is not None:
         text = "\n".join(f"{u!r}" for u in _simulate(pid, args.simulate)) + "\n"
     else:
         command = "pidpole " + " ".join(shlex.quote(a) for a in sys.argv[1:])
-        text = export_code(pid, args.format, plant=plant, command=command)
+        try:
+            text = export_code(
+                pid, args.format, plant=plant, command=command, name=args.name,
+                units=args.units, proportional_band=args.proportional_band,
+            )  # fmt: skip
+        except ValueError as exc:
+            raise UsageError.of(exc) from None
     if args.output:
         try:
             with open(args.output, "w", encoding="utf-8") as fh:

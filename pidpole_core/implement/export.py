@@ -16,12 +16,19 @@ that with ``b = c = 1`` and no limits it is exactly :func:`~.forms.discretize`'s
 * tracking (manual mode, bumpless transfer): ``u`` is the given value (clipped) and
   ``I = u - P - D``, so that returning to automatic starts from it.
 
-The first sample takes ``e_prev = e`` and ``x_prev = x`` (no kick from an unknown past).
+The first sample takes ``e_prev = e`` and ``x_prev = x`` (no kick from an unknown past). A
+sample whose set point or measurement (or, tracking, the tracked value) is not a finite number
+(a failed sensor's NaN) holds the last command and leaves the state as it was, so the next good
+sample goes on from there (before any command: 0 within the limits). The back-calculation's
+sampled correction ``I += (Ts/Tt) (u - v)`` converges only for ``Ts/Tt < 2`` (it alternates
+above 1): a tracking time below ``Ts/2`` is refused, one below ``Ts`` warned of; the default,
+``sqrt(Ti Td)`` (``Ti`` for a PI) as the time responses take it, is at least ``Ts``.
 """
 
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -29,13 +36,17 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..choices import ANTI_WINDUP, DISCRETIZATIONS
+from ..choices import ANTI_WINDUP, DISCRETIZATIONS, EXPORT_NAME
 from ..exceptions import OptionError
 from .forms import filter_time, standard_form
 
-__all__ = ["EXPORT_FORMATS", "DiscretePid", "export_code"]
+__all__ = ["DEFAULT_NAME", "EXPORT_FORMATS", "DiscretePid", "export_code"]
 
 EXPORT_FORMATS = ("c", "st", "python")
+#: the generated code's name (C struct and functions; the ST block and the Python class take
+#: it upper-cased and in CamelCase): two controllers in one program need two names
+DEFAULT_NAME = EXPORT_NAME
+_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]{0,31}")
 
 
 @dataclass(frozen=True)
@@ -93,6 +104,8 @@ class DiscretePid:
                 "forward Euler of an unfiltered derivative is not causal: give a filter"
             )
         b, c = (float(v) for v in setpoint_weights)
+        if not (math.isfinite(b) and math.isfinite(c)):
+            raise OptionError("setpoint_weights", "must be finite numbers")
         lo, hi = (
             (-math.inf, math.inf) if u_limits is None else (float(u_limits[0]), float(u_limits[1]))
         )
@@ -101,15 +114,35 @@ class DiscretePid:
         if anti_windup not in ANTI_WINDUP:
             raise OptionError("anti_windup", f"must be one of {', '.join(ANTI_WINDUP)}")
         if tracking_time is None:
-            # sqrt(Ti Td) (Åström & Hägglund), Ti for a PI: as the time responses use it
-            ti = kp / ki if ki else math.inf
-            td = kd / kp if kp else 0.0
-            tt = math.sqrt(ti * td) if td > 0 and math.isfinite(ti) else ti
+            # sqrt(Ti Td) (Åström & Hägglund), Ti for a PI, as the time responses take it;
+            # no faster than one sample (a pure I controller's Ti is 0)
+            tt = max(_tracking_time((kp, ki, kd)), float(Ts))
         else:
             tt = float(tracking_time)
-        if not tt > 0:
-            raise OptionError("tracking_time", "must be > 0")
+            if not tt > 0:
+                raise OptionError("tracking_time", "must be > 0")
+            if anti_windup == "back-calculation" and not tt > Ts / 2.0:
+                raise OptionError(
+                    "tracking_time",
+                    f"must be > Ts/2 = {Ts / 2:.4g}: the sampled back-calculation diverges "
+                    "for Ts/Tt >= 2",
+                )
         return cls(kp, ki, kd, tf, float(Ts), method, b, c, lo, hi, anti_windup, tt)
+
+    @property
+    def warnings(self) -> list[str]:
+        """What a reader of the code should know of its settings."""
+        out = []
+        kb = self.back_calculation
+        if kb > 1.0 and math.isfinite(self.u_min + self.u_max - self.u_min):
+            pass
+        if kb > 1.0 and (math.isfinite(self.u_min) or math.isfinite(self.u_max)):
+            out.append(
+                f"tracking time Tt = {self.Tt:.4g} s below Ts = {self.Ts:.4g} s: the "
+                "back-calculation alternates in sign while saturated (Ts/Tt > 1); Tt >= Ts "
+                "settles it without ringing"
+            )
+        return out
 
     # -- the coefficients --------------------------------------------------------------
 
@@ -143,13 +176,18 @@ class DiscretePid:
     # -- the reference step ------------------------------------------------------------
 
     def initial_state(self) -> dict[str, float]:
-        return {"I": 0.0, "D": 0.0, "e_prev": 0.0, "x_prev": 0.0, "started": 0.0}
+        hold = min(max(0.0, self.u_min), self.u_max)
+        return {"I": 0.0, "D": 0.0, "e_prev": 0.0, "x_prev": 0.0, "started": 0.0, "u": hold}
 
     def step(
         self, state: dict[str, float], setpoint: float, measurement: float,
         track: bool = False, track_value: float = 0.0,
     ) -> float:  # fmt: skip
         """One sample: the actuator command, ``state`` updated in place."""
+        if not (math.isfinite(setpoint) and math.isfinite(measurement)) or (
+            track and not math.isfinite(track_value)
+        ):
+            return state["u"]  # a failed input: hold the last command, keep the state
         ci0, ci1 = self.integral
         ad, bd = self.derivative
         e = setpoint - measurement
@@ -168,16 +206,29 @@ class DiscretePid:
             u = min(max(v, self.u_min), self.u_max)
             if self.anti_windup == "back-calculation":
                 i += self.back_calculation * (u - v)
-            elif self.anti_windup == "conditional" and u != v and inc * (v - u) > 0:
+            elif self.anti_windup == "conditional" and (u < v or u > v) and inc * (v - u) > 0:
                 i -= inc  # saturated, and the increment pushed further in: undone
         state["I"], state["D"], state["e_prev"], state["x_prev"] = i, d, e, x
+        state["u"] = u
         return u
 
-    def simulate(self, setpoints: ArrayLike, measurements: ArrayLike) -> np.ndarray:
-        """``u`` for each row of ``(setpoint, measurement)``, from the initial state."""
+    def simulate(
+        self,
+        setpoints: ArrayLike,
+        measurements: ArrayLike,
+        track: ArrayLike | None = None,
+        track_values: ArrayLike | None = None,
+    ) -> np.ndarray:
+        """``u`` for each row of ``(setpoint, measurement)`` (and, when given, of the tracking
+        flag and value: manual mode), from the initial state."""
         state = self.initial_state()
         r, y = np.asarray(setpoints, dtype=float), np.asarray(measurements, dtype=float)
-        return np.array([self.step(state, float(a), float(b)) for a, b in zip(r, y, strict=True)])
+        flags = np.zeros(r.size, bool) if track is None else np.asarray(track, dtype=bool)
+        values = np.zeros(r.size) if track_values is None else np.asarray(track_values, float)
+        return np.array([
+            self.step(state, float(a), float(b), bool(f), float(v))
+            for a, b, f, v in zip(r, y, flags, values, strict=True)
+        ])  # fmt: skip
 
     def to_dict(self) -> dict[str, Any]:
         ci0, ci1 = self.integral
@@ -197,51 +248,96 @@ class DiscretePid:
 # -- code ----------------------------------------------------------------------------------
 
 
+def _tracking_time(gains: tuple[float, float, float]) -> float:
+    from ..analysis.timeresp import _tracking_time as rule
+
+    return rule(gains)
+
+
 def _lit(v: float) -> str:
     """A C/ST/Python literal that reads back as exactly ``v`` (infinities as the largest
-    double: a limit nobody reaches)."""
+    double: a limit nobody reaches), always with a decimal point (IEC 61131-3's real literal
+    has one: ``5.0e-12``, never ``5e-12``)."""
     if math.isinf(v):
         return ("-" if v < 0 else "") + "1.7976931348623157e308"
-    return repr(float(v))
+    text = repr(float(v))
+    mantissa, e, exponent = text.partition("e")
+    if "." not in mantissa:
+        mantissa += ".0"
+    return mantissa + e + exponent
 
 
-def _header(pid: DiscretePid, comment: str, plant: str | None, command: str | None) -> list[str]:
+def _safe(text: str) -> str:
+    """``text`` on one line that cannot end a comment of any of the three languages: control
+    characters are spaces, ``*/`` ``(*`` ``*)`` are split."""
+    flat = "".join(ch if ch.isprintable() else " " for ch in text)
+    for seq, cut in (("*/", "* /"), ("/*", "/ *"), ("(*", "( *"), ("*)", "* )")):
+        while seq in flat:
+            flat = flat.replace(seq, cut)
+    return flat
+
+
+def _header(
+    pid: DiscretePid,
+    comment: str,
+    plant: str | None,
+    command: str | None,
+    units: str = "s",
+    proportional_band: bool = False,
+) -> list[str]:
     from .. import __version__
+    from .forms import convert
 
-    st = pid.to_dict()["standard"] or {}
+    st = (
+        convert(pid.Kp, pid.Ki, pid.Kd, units=units, proportional_band=proportional_band)[
+            "standard"
+        ]
+        or {}
+    )
+    unit = "min" if units == "min" else "s"
+    band = f", PB = {st['PB']!r} %" if proportional_band and "PB" in st else ""
     lines = [
         "pidpole PID controller, generated: do not edit; regenerate with the command below.",
-        f"plant: {plant or 'not given'}",
+        f"plant: {_safe(plant) if plant else 'not given'}",
         f"parallel: Kp = {pid.Kp!r}, Ki = {pid.Ki!r} (1/s), Kd = {pid.Kd!r} (s)",
-        f"standard: Kc = {st.get('Kc')!r}, Ti = {st.get('Ti')!r} s, Td = {st.get('Td')!r} s",
+        f"standard: Kc = {st.get('Kc')!r}, Ti = {st.get('Ti')!r} {unit}, "
+        f"Td = {st.get('Td')!r} {unit}{band}",
         f"derivative filter Tf = {pid.Tf!r} s; sample time Ts = {pid.Ts!r} s; "
         f"discretization: {pid.method}",
         f"set-point weights b = {pid.b!r}, c = {pid.c!r}; actuator limits "
         f"[{pid.u_min!r}, {pid.u_max!r}]; anti-windup: {pid.anti_windup}"
         + (f", tracking time Tt = {pid.Tt!r} s" if pid.anti_windup == "back-calculation" else ""),
-        f"pidpole {__version__}" + (f"; made by: {command}" if command else ""),
+        f"pidpole {__version__}" + (f"; made by: {_safe(command)}" if command else ""),
+        f"call the step once every Ts = {pid.Ts!r} s; at start-up (or leaving manual) call it "
+        "in tracking mode with the actuator's present value for a bumpless start",
+        "a set point or measurement that is not a finite number holds the last command",
+        *(f"warning: {w}" for w in pid.warnings),
     ]
     return [f"{comment} {line}".rstrip() for line in lines]
 
 
-def _c(pid: DiscretePid, plant: str | None, command: str | None) -> str:
+def _c(pid: DiscretePid, name: str, head_lines: list[str]) -> str:
     ci0, ci1 = pid.integral
     ad, bd = pid.derivative
     cond = "1" if pid.anti_windup == "conditional" else "0"
-    head = "\n".join(["/*", *_header(pid, " *", plant, command), " */"])
+    head = "\n".join(["/*", *head_lines, " */"])
+    guard = f"{name.upper()}_H"
+    hold = _lit(min(max(0.0, pid.u_min), pid.u_max))
     return f"""{head}
-#ifndef PIDPOLE_PID_H
-#define PIDPOLE_PID_H
+#ifndef {guard}
+#define {guard}
+
+#include <math.h>
 
 /* Coefficients and state of one controller: no allocation, no globals. */
 typedef struct {{
     double kp, b, c, ci0, ci1, ad, bd, kb, u_min, u_max;
     int conditional;
-    double i, d, e_prev, x_prev;
+    double i, d, e_prev, x_prev, u;
     int started;
-}} pidpole_pid;
+}} {name};
 
-static inline void pidpole_pid_init(pidpole_pid *p)
+static inline void {name}_init({name} *p)
 {{
     p->kp = {_lit(pid.Kp)};
     p->b = {_lit(pid.b)};
@@ -258,17 +354,22 @@ static inline void pidpole_pid_init(pidpole_pid *p)
     p->d = 0.0;
     p->e_prev = 0.0;
     p->x_prev = 0.0;
+    p->u = {hold};
     p->started = 0;
 }}
 
 /* One sample. With track != 0 the output is track_value (limited) and the integral follows
-   it, so that the return to automatic is bumpless. Returns the actuator command. */
-static inline double pidpole_pid_update(pidpole_pid *p, double setpoint, double measurement,
-                                        int track, double track_value)
+   it, so that the return to automatic is bumpless. An input that is not a finite number
+   holds the last command and leaves the state as it was. Returns the actuator command. */
+static inline double {name}_update({name} *p, double setpoint, double measurement,
+                                   int track, double track_value)
 {{
-    double e = setpoint - measurement;
-    double x = p->c * setpoint - measurement;
-    double pr, d, inc, i, v, u;
+    double e, x, pr, d, inc, i, v, u;
+    if (!isfinite(setpoint) || !isfinite(measurement) || (track && !isfinite(track_value))) {{
+        return p->u;
+    }}
+    e = setpoint - measurement;
+    x = p->c * setpoint - measurement;
     if (!p->started) {{
         p->e_prev = e;
         p->x_prev = x;
@@ -285,7 +386,7 @@ static inline double pidpole_pid_update(pidpole_pid *p, double setpoint, double 
         v = pr + i + d;
         u = v < p->u_min ? p->u_min : (v > p->u_max ? p->u_max : v);
         i += p->kb * (u - v);
-        if (p->conditional && u != v && inc * (v - u) > 0.0) {{
+        if (p->conditional && (u < v || u > v) && inc * (v - u) > 0.0) {{
             i -= inc;
         }}
     }}
@@ -293,25 +394,32 @@ static inline double pidpole_pid_update(pidpole_pid *p, double setpoint, double 
     p->d = d;
     p->e_prev = e;
     p->x_prev = x;
+    p->u = u;
     return u;
 }}
 
-static inline double pidpole_pid_step(pidpole_pid *p, double setpoint, double measurement)
+static inline double {name}_step({name} *p, double setpoint, double measurement)
 {{
-    return pidpole_pid_update(p, setpoint, measurement, 0, 0.0);
+    return {name}_update(p, setpoint, measurement, 0, 0.0);
 }}
 
-#endif /* PIDPOLE_PID_H */
+#endif /* {guard} */
 """
 
 
-def _st(pid: DiscretePid, plant: str | None, command: str | None) -> str:
+def _st(pid: DiscretePid, name: str, head_lines: list[str]) -> str:
     ci0, ci1 = pid.integral
     ad, bd = pid.derivative
-    head = "\n".join(f"(* {line[3:]} *)" for line in _header(pid, "(*", plant, command))
+    head = "\n".join(f"(* {line[3:]} *)" for line in head_lines)
     cond = "TRUE" if pid.anti_windup == "conditional" else "FALSE"
+    big = _lit(1.7976931348623157e308)
+    # NaN is the one value unequal to itself; an infinity is beyond the largest LREAL
+    bad = (
+        " OR ".join(f"({v} <> {v}) OR (ABS({v}) > {big})" for v in ("setpoint", "measurement"))
+        + f" OR (track AND ((track_value <> track_value) OR (ABS(track_value) > {big})))"
+    )
     return f"""{head}
-FUNCTION_BLOCK PIDPOLE_PID
+FUNCTION_BLOCK {name.upper()}
 VAR_INPUT
     setpoint : LREAL;
     measurement : LREAL;
@@ -319,7 +427,7 @@ VAR_INPUT
     track_value : LREAL;
 END_VAR
 VAR_OUTPUT
-    u : LREAL;
+    u : LREAL := {_lit(min(max(0.0, pid.u_min), pid.u_max))};
 END_VAR
 VAR
     kp : LREAL := {_lit(pid.Kp)};
@@ -347,48 +455,54 @@ VAR
     v : LREAL;
 END_VAR
 
-e := setpoint - measurement;
-x := c * setpoint - measurement;
-IF NOT started THEN
+IF NOT ({bad}) THEN
+    e := setpoint - measurement;
+    x := c * setpoint - measurement;
+    IF NOT started THEN
+        e_prev := e;
+        x_prev := x;
+        started := TRUE;
+    END_IF;
+    pr := kp * (b * setpoint - measurement);
+    d := ad * d_state + bd * (x - x_prev);
+    inc := ci0 * e + ci1 * e_prev;
+    i := i_state + inc;
+    IF track THEN
+        u := LIMIT(u_min, track_value, u_max);
+        i := u - pr - d;
+    ELSE
+        v := pr + i + d;
+        u := LIMIT(u_min, v, u_max);
+        i := i + kb * (u - v);
+        IF conditional AND (u <> v) AND (inc * (v - u) > 0.0) THEN
+            i := i - inc;
+        END_IF;
+    END_IF;
+    i_state := i;
+    d_state := d;
     e_prev := e;
     x_prev := x;
-    started := TRUE;
 END_IF;
-pr := kp * (b * setpoint - measurement);
-d := ad * d_state + bd * (x - x_prev);
-inc := ci0 * e + ci1 * e_prev;
-i := i_state + inc;
-IF track THEN
-    u := LIMIT(u_min, track_value, u_max);
-    i := u - pr - d;
-ELSE
-    v := pr + i + d;
-    u := LIMIT(u_min, v, u_max);
-    i := i + kb * (u - v);
-    IF conditional AND (u <> v) AND (inc * (v - u) > 0.0) THEN
-        i := i - inc;
-    END_IF;
-END_IF;
-i_state := i;
-d_state := d;
-e_prev := e;
-x_prev := x;
 END_FUNCTION_BLOCK
 """
 
 
-def _python(pid: DiscretePid, plant: str | None, command: str | None) -> str:
+def _python(pid: DiscretePid, name: str, head_lines: list[str]) -> str:
     ci0, ci1 = pid.integral
     ad, bd = pid.derivative
-    head = "\n".join(_header(pid, "#", plant, command))
+    head = "\n".join(head_lines)
     cond = "True" if pid.anti_windup == "conditional" else "False"
-    return f'''{head}
-"""A pidpole PID controller: ``PidpolePid().step(setpoint, measurement) -> u``."""
+    cls = "".join(part[:1].upper() + part[1:] for part in name.split("_") if part)
+    doc = '"""'
+    return f"""{head}
+{doc}A pidpole PID controller: ``{cls}().step(setpoint, measurement) -> u``.{doc}
+
+import math
 
 
-class PidpolePid:
-    """The sampled PID above; ``track(setpoint, measurement, value)`` is manual mode with a
-    bumpless return."""
+class {cls}:
+    {doc}The sampled PID above; ``track(setpoint, measurement, value)`` is manual mode with a
+    bumpless return. An input that is not a finite number holds the last command.{doc}
 
     KP = {_lit(pid.Kp)}
     B = {_lit(pid.b)}
@@ -407,9 +521,14 @@ class PidpolePid:
         self.d = 0.0
         self.e_prev = 0.0
         self.x_prev = 0.0
+        self.u = min(max(0.0, self.U_MIN), self.U_MAX)
         self.started = False
 
     def _update(self, setpoint, measurement, track, track_value):
+        if not (math.isfinite(setpoint) and math.isfinite(measurement)) or (
+            track and not math.isfinite(track_value)
+        ):
+            return self.u
         e = setpoint - measurement
         x = self.C * setpoint - measurement
         if not self.started:
@@ -425,35 +544,54 @@ class PidpolePid:
             v = pr + i + d
             u = min(max(v, self.U_MIN), self.U_MAX)
             i += self.KB * (u - v)
-            if self.CONDITIONAL and u != v and inc * (v - u) > 0:
+            if self.CONDITIONAL and (u < v or u > v) and inc * (v - u) > 0:
                 i -= inc
-        self.i, self.d, self.e_prev, self.x_prev = i, d, e, x
+        self.i, self.d, self.e_prev, self.x_prev, self.u = i, d, e, x, u
         return u
 
     def step(self, setpoint, measurement):
-        """One sample: the actuator command."""
+        {doc}One sample: the actuator command.{doc}
         return self._update(setpoint, measurement, False, 0.0)
 
     def track(self, setpoint, measurement, value):
-        """Manual mode: the command is ``value`` (limited); the integral follows it."""
+        {doc}Manual mode: the command is ``value`` (limited); the integral follows it.{doc}
         return self._update(setpoint, measurement, True, value)
-'''
+"""
 
 
 def export_code(
-    pid: DiscretePid, format: str, *, plant: str | None = None, command: str | None = None
+    pid: DiscretePid,
+    format: str,
+    *,
+    plant: str | None = None,
+    command: str | None = None,
+    name: str = DEFAULT_NAME,
+    units: str = "s",
+    proportional_band: bool = False,
 ) -> str:
     """The controller ``pid`` as source code: ``format`` ``"c"`` (a C99 header), ``"st"`` (an
     IEC 61131-3 function block) or ``"python"`` (a module), each opened by a comment saying
-    what it is and how it was made.
+    what it is and how it was made. ``name`` names the C struct and functions (``name_init``,
+    ``name_step``), the ST block (upper-cased) and the Python class (CamelCase), so that two
+    controllers live in one program; ``units`` and ``proportional_band`` state the standard
+    form in the comment as :func:`~.forms.convert` does (the code works in seconds).
 
     Examples
     --------
     >>> code = export_code(DiscretePid.design((1.0, 0.5, 0.2), Ts=0.1, N=10), "st")
     >>> "FUNCTION_BLOCK PIDPOLE_PID" in code
     True
+    >>> "void tic101_init(tic101 *p)" in export_code(
+    ...     DiscretePid.design((1.0, 0.5, 0.2), Ts=0.1, N=10), "c", name="tic101")
+    True
     """
     makers = {"c": _c, "st": _st, "python": _python}
     if format not in makers:
         raise OptionError("format", f"must be one of {', '.join(EXPORT_FORMATS)}")
-    return makers[format](pid, plant, command)
+    if not _NAME.fullmatch(name):
+        raise OptionError("name", "must be a letter then up to 31 letters, digits or underscores")
+    if units not in ("s", "min"):
+        raise OptionError("units", "must be s or min")
+    comment = {"c": " *", "st": "(*", "python": "#"}[format]
+    head = _header(pid, comment, plant, command, units, proportional_band)
+    return makers[format](pid, name, head)

@@ -8,6 +8,7 @@ anti-windup mode; the Structured Text parses with an IEC 61131-3 grammar (blark)
 from __future__ import annotations
 
 import itertools
+import json
 import shutil
 import subprocess
 
@@ -31,6 +32,22 @@ def _signals(n: int = 10_000, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     y = np.convolve(r, np.ones(40) / 40, mode="same") + rng.normal(0, 0.3, n)
     r[:5] = y[:5] = 0.0  # a quiet start: the reference's first sample then has no past
     return r, y
+
+
+def _plant_floor(n: int = 10_000, seed: int = 0):
+    """What a plant floor sends besides: manual-mode stretches (tracking a value beyond the
+    limits too) and failed readings (NaN, infinities) in the measurement, the set point and
+    the tracked value."""
+    r, y = _signals(n, seed)
+    rng = np.random.default_rng(seed + 1)
+    track = np.zeros(n, bool)
+    for start in rng.integers(100, n - 300, 12):
+        track[start : start + rng.integers(5, 200)] = True
+    values = rng.uniform(-4.0, 5.0, n)
+    for arr, k in ((y, 25), (r, 6), (values, 6)):
+        at = rng.integers(10, n, k)
+        arr[at] = rng.choice([np.nan, np.inf, -np.inf], k)
+    return r, y, track, values
 
 
 @pytest.mark.parametrize("method", DISCRETIZATIONS)
@@ -69,9 +86,12 @@ def test_the_compiled_c_header_equals_the_reference(tmp_path, method, anti_windu
     (tmp_path / "pidpole_pid.h").write_text(export_code(pid, "c"), encoding="utf-8")
     (tmp_path / "main.c").write_text(
         '#include <stdio.h>\n#include "pidpole_pid.h"\n'
-        "int main(void) {\n    pidpole_pid p;\n    double r, y;\n    pidpole_pid_init(&p);\n"
-        '    while (scanf("%lf %lf", &r, &y) == 2) {\n'
-        '        printf("%.17g\\n", pidpole_pid_step(&p, r, y));\n    }\n    return 0;\n}\n',
+        "int main(void) {\n    pidpole_pid p;\n    double r, y, v;\n    int t;\n"
+        "    pidpole_pid_init(&p);\n"
+        '    while (scanf("%lf %lf %d %lf", &r, &y, &t, &v) == 4) {\n'
+        '        printf("%.17g\\n", t ? pidpole_pid_update(&p, r, y, 1, v)\n'
+        "                               : pidpole_pid_step(&p, r, y));\n    }\n"
+        "    return 0;\n}\n",
         encoding="utf-8",
     )
     exe = tmp_path / "pid"
@@ -79,11 +99,16 @@ def test_the_compiled_c_header_equals_the_reference(tmp_path, method, anti_windu
     cmd = ["gcc", *flags, "-o", str(exe), str(tmp_path / "main.c")]
     cc = subprocess.run(cmd, capture_output=True, text=True)
     assert cc.returncode == 0, cc.stderr
-    r, y = _signals()
-    lines = "".join(f"{float(a)!r} {float(b)!r}\n" for a, b in zip(r, y, strict=True))
+    r, y, track, values = _plant_floor()
+    lines = "".join(
+        f"{float(a)!r} {float(b)!r} {int(f)} {float(v)!r}\n"
+        for a, b, f, v in zip(r, y, track, values, strict=True)
+    )
     out = subprocess.run([str(exe)], input=lines, capture_output=True, text=True, check=True)
     got = np.array([float(v) for v in out.stdout.split()])
-    np.testing.assert_allclose(got, pid.simulate(r, y), rtol=1e-9, atol=1e-9)
+    want = pid.simulate(r, y, track, values)
+    assert np.all(np.isfinite(want)) and want.size == r.size
+    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9)
 
 
 @pytest.mark.parametrize(("method", "anti_windup"), CASES)
@@ -95,9 +120,14 @@ def test_the_python_module_equals_the_reference(method, anti_windup):
     namespace: dict = {}
     exec(compile(export_code(pid, "python"), "pidpole_pid.py", "exec"), namespace)
     ctrl = namespace["PidpolePid"]()
-    r, y = _signals()
-    got = np.array([ctrl.step(a, b) for a, b in zip(r, y, strict=True)])
-    np.testing.assert_allclose(got, pid.simulate(r, y), rtol=1e-9, atol=1e-9)
+    r, y, track, values = _plant_floor()
+    got = np.array([
+        ctrl.track(a, b, v) if f else ctrl.step(a, b)
+        for a, b, f, v in zip(r, y, track, values, strict=True)
+    ])  # fmt: skip
+    want = pid.simulate(r, y, track, values)
+    assert np.all(np.isfinite(want))
+    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9)
 
 
 @pytest.mark.parametrize("anti_windup", ANTI_WINDUP)
@@ -134,7 +164,7 @@ def test_the_command_line_writes_code_and_simulates_the_reference(tmp_path):
                           "published", "--json").stdout)  # fmt: skip
     st = run("export", "--from-design", str(design), "--ts", "0.1", "--filter-n", "10",
              "--format", "st")  # fmt: skip
-    assert st.returncode == 0 and "(* plant: G5 *)" in st.stdout
+    assert st.returncode == 0 and "(* plant: G5 (K 1, L 1, T 1, zeta 1) *)" in st.stdout
     assert_usage_error(run("export", "--ts", "0.1"), "--gains")
     unfiltered = ["export", "--gains", *map(str, GAINS), "--discretization", "forward"]
     assert_usage_error(run(*unfiltered, "--ts", "0.1"), "filter")
@@ -160,18 +190,127 @@ def _closed_loop(plant, pid, t_end, load, setpoint):
     return np.arange(len(ys)) * ts, np.array(ys)
 
 
-def test_the_exported_loop_on_the_plant_matches_the_time_responses():
+@pytest.mark.parametrize("anti_windup", ANTI_WINDUP)
+def test_the_exported_loop_on_the_plant_matches_the_time_responses(anti_windup):
     from pidpole_core import test_bench
     from pidpole_core.analysis.timeresp import responses
 
-    g, gains = test_bench()["G5"], (0.5, 0.3, 0.2)
-    ref = responses(g, gains, setpoint_weights=(1.0, 0.0), u_limits=(-2.0, 2.0))
+    # limits that bind: the set-point step's u reaches 0.8 and the load's -0.5
+    g, gains, limits = test_bench()["G5"], (0.5, 0.3, 0.2), (-0.5, 0.8)
+    ref = responses(g, gains, setpoint_weights=(1.0, 0.0), u_limits=limits,
+                    anti_windup=anti_windup)  # fmt: skip
+    assert ref.setpoint_u.max() == pytest.approx(0.8) and ref.disturbance_u.min() == -0.5
     errors = []
     for ts in (0.05, 0.01):  # the sampled loop converges to the continuous one
         pid = DiscretePid.design(gains, Ts=ts, Tf=ts, method="backward",
-                                 setpoint_weights=(1.0, 0.0), u_limits=(-2.0, 2.0))  # fmt: skip
+                                 setpoint_weights=(1.0, 0.0), u_limits=limits,
+                                 anti_windup=anti_windup)  # fmt: skip
         t, y_load = _closed_loop(g, pid, ref.t[-1], 1.0, 0.0)
         t, y_sp = _closed_loop(g, pid, ref.t[-1], 0.0, 1.0)
         errors.append(max(np.max(np.abs(np.interp(ref.t, t, y_load) - ref.disturbance_y)),
                           np.max(np.abs(np.interp(ref.t, t, y_sp) - ref.setpoint_y))))  # fmt: skip
     assert errors[1] < 0.005 and errors[1] < errors[0] / 3, errors
+
+
+def test_the_structured_texts_literals_are_iec_reals_and_comments_cannot_be_closed():
+    import re
+
+    from blark import parse_source_code
+
+    # Ts = 1e-4 makes coefficients such as 5e-12, which IEC 61131-3 writes 5.0e-12
+    pid = DiscretePid.design(GAINS, Ts=1e-4, N=10, u_limits=(0.0, 100.0))
+    hostile = "G5 *) VAR_GLOBAL x : INT; END_VAR (*\n*/ int injected = 1; /*"
+    code = export_code(pid, "st", plant=hostile, command="pidpole export --plant '*)'")
+    assert parse_source_code(code).exception is None
+    body = code[code.index("FUNCTION_BLOCK") :]
+    assert "VAR_GLOBAL" not in body  # the plant's text stayed inside its comment
+    literals = re.findall(r":=\s*(-?[0-9][0-9.eE+-]*);", body)
+    assert literals and all(re.fullmatch(r"-?\d+\.\d+([eE][+-]?\d+)?", v) for v in literals)
+    assert any("e-" in v for v in literals)
+    for fmt in ("c", "python"):
+        text = export_code(pid, fmt, plant=hostile)
+        head = text.split("\n")
+        assert sum("plant:" in ln for ln in head) == 1
+        assert "*/ int injected" not in text and "\n*/" not in text
+    namespace: dict = {}
+    exec(compile(export_code(pid, "python", plant="a\nimport os; raise SystemExit"), "m", "exec"),
+         namespace)  # fmt: skip
+    assert "PidpolePid" in namespace
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc is not installed")
+def test_two_named_controllers_live_in_one_c_program(tmp_path):
+    slow = DiscretePid.design((1.0, 0.2, 0.0), Ts=0.1)
+    fast = DiscretePid.design((5.0, 2.0, 0.5), Ts=0.1, N=10)
+    (tmp_path / "loop1.h").write_text(export_code(slow, "c", name="loop1"), encoding="utf-8")
+    (tmp_path / "loop2.h").write_text(export_code(fast, "c", name="loop2"), encoding="utf-8")
+    (tmp_path / "main.c").write_text(
+        '#include <stdio.h>\n#include "loop1.h"\n#include "loop2.h"\n#include "loop1.h"\n'
+        "int main(void) {\n    loop1 a;\n    loop2 b;\n    int k;\n"
+        "    loop1_init(&a);\n    loop2_init(&b);\n"
+        '    for (k = 0; k < 50; k++) printf("%.17g %.17g\\n", loop1_step(&a, 1.0, 0.1 * k),'
+        " loop2_step(&b, 1.0, 0.1 * k));\n    return 0;\n}\n",
+        encoding="utf-8",
+    )
+    exe = tmp_path / "two"
+    flags = ["-std=c99", "-Wall", "-Wextra", "-pedantic", "-Wfloat-equal", "-Werror"]
+    cc = subprocess.run(["gcc", *flags, "-o", str(exe), str(tmp_path / "main.c"), "-lm"],
+                        capture_output=True, text=True)  # fmt: skip
+    assert cc.returncode == 0, cc.stderr
+    out = np.array(subprocess.run([str(exe)], capture_output=True, text=True, check=True)
+                   .stdout.split(), dtype=float).reshape(-1, 2)  # fmt: skip
+    y = 0.1 * np.arange(50)
+    np.testing.assert_allclose(out[:, 0], slow.simulate(np.ones(50), y), rtol=1e-12)
+    np.testing.assert_allclose(out[:, 1], fast.simulate(np.ones(50), y), rtol=1e-12)
+    assert "FUNCTION_BLOCK LOOP2" in export_code(fast, "st", name="loop2")
+    assert "class Loop2:" in export_code(fast, "python", name="loop2")
+    with pytest.raises(ValueError, match="name"):
+        export_code(fast, "c", name="2loop")
+
+
+def test_the_tracking_time_default_holds_for_any_gains_and_a_diverging_one_is_refused():
+    # a pure I controller (Kp = 0) and a negative Kp (a design's complex controller) export
+    for gains in ((0.0, 0.5, 0.0), (-0.23, -0.1, -0.4)):
+        pid = DiscretePid.design(gains, Ts=0.1, Tf=0.05, u_limits=(-1.0, 1.0))
+        assert pid.Tt >= pid.Ts and pid.warnings == []
+    # I += (Ts/Tt)(u - v) while saturated: a factor 1 - Ts/Tt per sample, so Ts/Tt < 2
+    with pytest.raises(ValueError, match="tracking_time"):
+        DiscretePid.design((2.0, 4.0, 0.0), Ts=0.1, u_limits=(-1.0, 1.0), tracking_time=0.05)
+    ringing = DiscretePid.design((2.0, 4.0, 0.0), Ts=0.1, u_limits=(-1.0, 1.0),
+                                 tracking_time=0.08)  # fmt: skip
+    assert ringing.warnings and "alternates" in ringing.warnings[0]
+    assert "warning: tracking time" in export_code(ringing, "c")
+    r, y = _signals(3000)
+    assert np.all(np.isfinite(ringing.simulate(r, y)))
+    with pytest.raises(ValueError, match="setpoint_weights"):
+        DiscretePid.design(GAINS, Ts=0.1, setpoint_weights=(float("nan"), 1.0))
+
+
+def test_a_pi_by_tustin_exports_without_a_false_warning_and_the_header_states_units(tmp_path):
+    out = run("export", "--gains", "1", "0.5", "0", "--ts", "0.1", "--units", "min",
+              "--proportional-band")  # fmt: skip
+    assert out.returncode == 0 and "warning" not in out.stderr, out.stderr
+    assert "Ti = 0.03333333333333333 min" in out.stdout and "PB = 100.0 %" in out.stdout
+    assert_usage_error(run("export", "--gains", "1", "0.5", "0", "--ts", "0.1",
+                           "--setpoint-weights", "nan", "1"), "--setpoint-weights")  # fmt: skip
+    assert_usage_error(run("export", "--gains", "1", "0.5", "0", "--ts", "0.1", "--name", "a-b"),
+                       "--name")  # fmt: skip
+
+
+def test_a_certified_controller_and_its_model_end_in_code(tmp_path):
+    cert = tmp_path / "cert.json"
+    made = run("certify", "--plant", "G5", "--K-range", "0.95", "1.05", "--samples", "5000",
+               "--json")  # fmt: skip
+    assert made.returncode == 0, made.stderr
+    cert.write_text(made.stdout, encoding="utf-8")
+    doc = json.loads(made.stdout)
+    code = run("export", "--from-design", str(cert), "--ts", "0.1", "--filter-n", "10",
+               "--format", "python")  # fmt: skip
+    assert code.returncode == 0, code.stderr
+    assert f"Kp = {doc['gains']['Kp']!r}" in code.stdout
+    assert "plant: G5 (K 1, L 1, T 1, zeta 1)" in code.stdout
+    model = tmp_path / "model.json"
+    model.write_text(json.dumps({"plant": {"name": "TIC-101", "K": 2.0, "L": 0.5, "T": 3.0,
+                                           "zeta": 1.2}}))  # fmt: skip
+    named = run("export", "--from-design", str(cert), "--model", str(model), "--ts", "0.1")
+    assert "plant: TIC-101 (K 2, L 0.5, T 3, zeta 1.2)" in named.stdout, named.stdout

@@ -437,6 +437,19 @@ def test_export_route_gives_the_librarys_code_in_each_format(sqlite_url):
         bad = c.post("/v1/export", json={**body, "u_limits": [1, -1]})
         assert bad.status_code == 422 and bad.json()["detail"][0]["loc"] == ["body", "u_limits"]
         assert c.post("/v1/export", json={**body, "ts": 0}).status_code == 422
+        # convert's fields too, and the code's name
+        named = {**body, "name": "tic101", "units": "min", "proportional_band": True}
+        r = c.post("/v1/export", json=named)
+        assert r.status_code == 200 and r.text == export_code(
+            pid, "c", plant="G5", command="POST /v1/export", name="tic101", units="min",
+            proportional_band=True)  # fmt: skip
+        assert "tic101_step" in r.text and "PB = 50.0 %" in r.text
+        bad = c.post("/v1/export", json={**body, "name": "1 bad"})
+        assert bad.status_code == 422 and bad.json()["detail"][0]["loc"] == ["body", "name"]
+        bad = c.post("/v1/export", json={**body, "anti_windup": "back-calculation",
+                                          "tracking_time": 0.01})  # fmt: skip
+        assert bad.status_code == 422
+        assert bad.json()["detail"][0]["loc"] == ["body", "tracking_time"], bad.json()
 
 
 def test_a_job_designed_to_a_robustness_target_equals_the_library(sqlite_url):

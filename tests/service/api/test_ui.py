@@ -185,6 +185,24 @@ def test_a_job_submitted_through_the_form_shows_the_apis_robust_gains(live, brow
         "gains": {k: robust[k] for k in ("Kp", "Ki", "Kd")}, "ts": ts, "filter_n": 10,
         "format": "python", "plant": result["plant"]["name"]}).text  # fmt: skip
     assert shown_code == api_code and "class PidpolePid" in shown_code
+    # C and ST of the real-pole controller, with limits, backward Euler and a name of one's own
+    for field, value in (("export-lo", "-1"), ("export-hi", "2"), ("export-name", "tic101")):
+        type_into(browser, field, value)
+    browser.find_element(By.CSS_SELECTOR, "#export-method option[value=backward]").click()
+    browser.find_element(By.CSS_SELECTOR, "#export-aw option[value=conditional]").click()
+    for fmt_, marker in (("c", "tic101_step"), ("st", "FUNCTION_BLOCK TIC101")):
+        browser.execute_script("document.body.dataset.exported = ''")
+        browser.find_element(
+            By.CSS_SELECTOR, f'a.export[data-format="{fmt_}"][data-pole="real"]'
+        ).click()
+        wait_for(browser, lambda: browser.execute_script("return document.body.dataset.exported"))
+        shown_code = browser.execute_script("return window.lastExport")
+        c = result["robust"]["real"]
+        api_code = httpx.post(f"{live}/v1/export", json={
+            "gains": {k: c[k] for k in ("Kp", "Ki", "Kd")}, "ts": ts, "filter_n": 10,
+            "format": fmt_, "plant": result["plant"]["name"], "discretization": "backward",
+            "anti_windup": "conditional", "u_limits": [-1, 2], "name": "tic101"}).text  # fmt: skip
+        assert shown_code == api_code and marker in shown_code, shown_code[:300]
     # the CSV link says how many rows it gives
     assert "rows" in browser.find_element(By.ID, "csv-cap").text
     # the responses: the robust controller beside SIMC, SIMC-PI, AMIGO and IMC
