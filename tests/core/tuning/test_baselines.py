@@ -2,6 +2,7 @@
 margins of the SIMC loop."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -114,8 +115,10 @@ def test_half_rule_gives_skogestads_first_order_model_of_e4_and_simc_pi_uses_it(
     # SIMC PI (Skogestad 2003, tau_c = theta): Kc = 2.5/(2 1.47) = 0.85, tauI = min(2.5, 11.76)
     kp, ki, kd = simc_pi(r.plant, foptd=r.foptd)
     assert kp == pytest.approx(2.5 / 2.94) and ki == pytest.approx(2.5 / 2.94 / 2.5) and kd == 0
-    # the same rule on the reduced SOPTD applies the half rule twice (Tf 2.6, Lf 1.37)
-    twice = simc_pi(r.plant)
+    # the reduced SOPTD carries the first-order model, so the rule takes it by itself
+    assert r.plant.foptd == r.foptd and simc_pi(r.plant) == (kp, ki, kd)
+    # the same rule on the bare SOPTD applies the half rule twice (Tf 2.6, Lf 1.37)
+    twice = simc_pi(replace(r.plant, foptd=None))
     assert twice[0] == pytest.approx(2.6 / 2.74)
 
 
@@ -131,8 +134,9 @@ def test_amigo_and_imc_use_the_original_plants_first_order_model():
     kc = (2 * Tf + Lf) / (2 * k * (lam + Lf))
     expect = (kc, kc / (Tf + Lf / 2), kc * Tf * Lf / (2 * Tf + Lf))
     np.testing.assert_allclose(imc(r.plant, foptd=r.foptd), expect, rtol=1e-12)
-    # reducing the SOPTD again moves AMIGO's Kc by several per cent
-    assert abs(amigo(r.plant)[0] / amigo(r.plant, foptd=r.foptd)[0] - 1) > 0.03
+    # reducing the bare SOPTD again moves AMIGO's Kc by several per cent
+    assert abs(amigo(replace(r.plant, foptd=None))[0] / amigo(r.plant, foptd=r.foptd)[0] - 1) > 0.03
+    assert amigo(r.plant) == amigo(r.plant, foptd=r.foptd)  # the plant carries it
     gains = baseline_gains(r.plant, foptd=r.foptd)
     assert gains["AMIGO"] == pytest.approx(amigo(r.plant, foptd=r.foptd))
 

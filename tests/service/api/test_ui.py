@@ -275,9 +275,10 @@ def test_an_identified_model_is_certified_over_its_intervals_from_the_page(live,
     browser.find_element(By.ID, "identify").click()
     wait_for(browser, lambda: browser.find_elements(By.ID, "certify-ci95"))
     browser.find_element(By.ID, "certify-ci95").click()
-    wait_for(browser, lambda: browser.find_element(By.TAG_NAME, "body").get_attribute(
-        "data-state") in ("succeeded", "failed"), timeout=180)  # fmt: skip
-    assert browser.find_element(By.TAG_NAME, "body").get_attribute("data-state") == "succeeded"
+    # read in one script: the page navigates to the run's own page, and an element found on
+    # the old one goes stale
+    wait_for(browser, lambda: state(browser) in ("succeeded", "failed"), timeout=180)
+    assert state(browser) == "succeeded"
     run_id = browser.current_url.rstrip("/").rsplit("/", 1)[-1]
     doc = httpx.get(f"{live}/v1/certifications/{run_id}/result").json()
     # the certification is over the box of identify's 95 % intervals, of the model it fitted
@@ -370,9 +371,10 @@ def test_a_fleet_submitted_from_the_page_is_a_sortable_table_of_its_loops(live, 
     browser.find_element(By.ID, "fleet-samples").clear()
     type_into(browser, "fleet-samples", "2000")
     browser.find_element(By.ID, "fleet-submit").click()
-    wait_for(browser, lambda: browser.find_element(By.TAG_NAME, "body").get_attribute(
-        "data-state") in ("succeeded", "failed"), timeout=180)  # fmt: skip
-    assert browser.find_element(By.TAG_NAME, "body").get_attribute("data-state") == "succeeded"
+    # read in one script: the page navigates to the run's own page, and an element found on
+    # the old one goes stale
+    wait_for(browser, lambda: state(browser) in ("succeeded", "failed"), timeout=180)
+    assert state(browser) == "succeeded"
     fleet_id = browser.current_url.rstrip("/").rsplit("/", 1)[-1]
     doc = httpx.get(f"{live}/v1/fleets/{fleet_id}/result").json()
     rows = browser.find_elements(By.CSS_SELECTOR, "#fleet-table tbody tr")
