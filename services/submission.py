@@ -10,7 +10,7 @@ from collections import defaultdict
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from sqlalchemy import func, select, update
+from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from pidpole_core.exceptions import DataError, OptionError
@@ -60,17 +60,33 @@ def _admit(
     database's write lock on SQLite)."""
     key, now = owner or "", utcnow()
     insert = insert_for(session)
+    # one upsert takes the key's lock (a row lock on PostgreSQL, the write lock on SQLite)
+    stmt = insert(Admission).values(owner=key, touched_at=now)
     session.execute(
-        insert(Admission)
-        .values(owner=key, touched_at=now)
-        .on_conflict_do_nothing(index_elements=[Admission.owner])
+        stmt.on_conflict_do_update(index_elements=[Admission.owner], set_={"touched_at": now})
     )
-    session.execute(update(Admission).where(Admission.owner == key).values(touched_at=now))
     noun = {Study: "studies", Run: "runs"}.get(model, "jobs")
     where = [owned_by(model, owner), model.status.in_(ACTIVE)]
     if model is Job:
         where.append(Job.study_id.is_(None))  # a study's jobs count as the study
-    active = session.execute(select(func.count()).select_from(model).where(*where)).scalar_one()
+    # the count and the samples to go in one query; the samples summed by the database (JSON
+    # extraction on SQLite and PostgreSQL alike): a key's hundreds of queued jobs are never
+    # loaded to be counted, and a run's budget (a certification's nominal design, a fleet's
+    # loops x samples) counts with them
+    jobs_samples = (
+        select(func.coalesce(func.sum(Job.request["samples"].as_integer()), 0))
+        .where(owned_by(Job, owner), Job.status.in_(ACTIVE))
+        .scalar_subquery()
+    )
+    runs_samples = (
+        select(func.coalesce(func.sum(Run.config["budget"].as_integer()), 0))
+        .where(owned_by(Run, owner), Run.status.in_(ACTIVE))
+        .scalar_subquery()
+    )
+    active_q = select(func.count()).select_from(model).where(*where).scalar_subquery()
+    active, jobs_running, runs_running = session.execute(
+        select(active_q, jobs_samples, runs_samples)
+    ).one()
     if active >= settings.max_active_jobs_per_key:
         raise TooManyActive(
             f"{active} {noun} are active for this key; wait for one to finish", retry_after
@@ -82,23 +98,7 @@ def _admit(
             f"{samples} samples in all is more than a key may have active on this service "
             f"({budget})",
         )
-    # summed by the database (JSON extraction on SQLite and PostgreSQL alike): a key's
-    # hundreds of queued jobs are never loaded to be counted
-    running = int(
-        session.execute(
-            select(func.coalesce(func.sum(Job.request["samples"].as_integer()), 0)).where(
-                owned_by(Job, owner), Job.status.in_(ACTIVE)
-            )
-        ).scalar_one()
-    )
-    # and the runs': a certification's nominal design, a fleet's designs (loops x samples)
-    running += int(
-        session.execute(
-            select(func.coalesce(func.sum(Run.config["budget"].as_integer()), 0)).where(
-                owned_by(Run, owner), Run.status.in_(ACTIVE)
-            )
-        ).scalar_one()
-    )
+    running = int(jobs_running) + int(runs_running)
     if running + samples > budget:
         raise TooManyActive(
             f"this key's active jobs have {running} samples to go and {samples} more would "
