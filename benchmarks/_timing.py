@@ -24,9 +24,10 @@ def percentile(values, q: float) -> float:
 
 
 @contextlib.contextmanager
-def pidpole_server(prefix: str):
-    """A real ``pidpole serve`` process (embedded mode, a throwaway SQLite file) on a free
-    loopback port, until /healthz answers; yields its base URL and stops it after."""
+def pidpole_server(prefix: str, broker_url: str = "", **extra):
+    """A real ``pidpole serve`` process (embedded mode unless ``broker_url``, a throwaway
+    SQLite file; ``extra`` settings as ``PIDPOLE_*``) on a free loopback port, until /healthz
+    answers; yields its base URL and stops it after."""
     import subprocess
     import tempfile
     from pathlib import Path
@@ -38,9 +39,11 @@ def pidpole_server(prefix: str):
     root = Path(__file__).resolve().parents[1]
     port = free_port()
     db = Path(tempfile.mkdtemp(prefix=prefix)) / "bench.db"
+    env = service_env(f"sqlite:///{db}", broker_url, **extra)
+    subprocess.run([*PIDPOLE, "migrate"], env=env, cwd=root, check=True, capture_output=True)
     server = subprocess.Popen(
         [*PIDPOLE, "serve", "--port", str(port)],
-        env=service_env(f"sqlite:///{db}"),
+        env=env,
         cwd=root,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
