@@ -73,7 +73,12 @@ def _plant_text(plant: dict[str, Any]) -> str:
     return f"{name} ({params})" if name and params else (name or params)
 
 
-def _gains(args: argparse.Namespace) -> tuple[tuple[float, float, float], str | None]:
+Gains = tuple[float, float, float]
+
+
+def _gains(args: argparse.Namespace) -> tuple[Gains, str | None, float | None, list[str]]:
+    """The gains, the plant's text for the header, a certified filter's Tf and what to warn
+    of."""
     plant: str | None = None
     if args.model is not None or args.plant is not None:
         from ..plants.delay_floor import model_plant
@@ -97,20 +102,46 @@ def _gains(args: argparse.Namespace) -> tuple[tuple[float, float, float], str | 
     if args.from_design is not None:
         if args.gains is not None:
             raise UsageError("give --gains or --from-design, not both")
-        gains, named = _from_document(args.from_design, args.pole_type)
-        return gains, plant or named
+        gains, named, certified = _from_document(args.from_design, args.pole_type)
+        tf, notes = None, []
+        if certified is not None:  # a certificate holds for its own controller, filter too
+            ok, filt = certified
+            if not ok:
+                notes.append(
+                    "this controller is NOT CERTIFIED: its certification did not meet the "
+                    "target (see the document's ms_upper_bound)"
+                )
+            given = args.filter_n is not None or args.filter_tf is not None
+            if filt is not None and given:
+                raise UsageError(
+                    f"--from-design: the certificate holds with its filter Tf = {filt:.6g}; "
+                    "leave out --filter-n/--filter-tf (or certify with the filter wanted)"
+                )
+            if filt is None and given:
+                notes.append(
+                    "the certificate is of the controller without a derivative filter; the "
+                    "filter given here is not covered by it (certify with --filter-n)"
+                )
+            tf = filt
+        return gains, plant or named, tf, notes
     if args.gains is None:
         raise UsageError("give --gains KP KI KD or --from-design DOC.json")
-    return gains_from_args(args), plant
+    return gains_from_args(args), plant, None, []
 
 
-def _from_document(path: str, pole_type: str) -> tuple[tuple[float, float, float], str]:
-    """The controller of a design, comparison or certification document, and its plant."""
+def _from_document(
+    path: str, pole_type: str
+) -> tuple[Gains, str, tuple[bool, float | None] | None]:
+    """The controller of a design, comparison or certification document, its plant and, for
+    a certification, ``(certified, the filter's Tf or None)``."""
+    certified: tuple[bool, float | None] | None = None
     try:
         with open(path, encoding="utf-8") as fh:
             doc = json.load(fh)
         if "certified" in doc and "gains" in doc:  # a certification: its controller
             g, plant = doc["gains"], doc.get("nominal_plant") or {}
+            filt = doc.get("filter")
+            certified = (bool(doc["certified"]), None if not filt else float(filt["Tf"]))
         else:
             design = doc.get("design", doc)  # a comparison holds its design
             g, plant = design["robust"][pole_type], design.get("plant") or {}
@@ -123,19 +154,19 @@ def _from_document(path: str, pole_type: str) -> tuple[tuple[float, float, float
         raise UsageError(
             f"--from-design {path}: not a design, comparison or certification document ({exc})"
         ) from None
-    return gains, _plant_text(plant)
+    return gains, _plant_text(plant), certified
 
 
 def cmd_export(args: argparse.Namespace) -> int:
     from ..implement.export import DiscretePid, export_code
 
-    gains, plant = _gains(args)
+    gains, plant, certified_tf, notes = _gains(args)
     try:
         pid = DiscretePid.design(
             gains,
             Ts=args.ts,
             N=args.filter_n,
-            Tf=args.filter_tf,
+            Tf=args.filter_tf if certified_tf is None else certified_tf,
             method=args.discretization,
             setpoint_weights=args.setpoint_weights,
             u_limits=args.u_limits,
@@ -149,7 +180,7 @@ def cmd_export(args: argparse.Namespace) -> int:
     # what convert says of this discrete controller (an unstable or ringing pole, a filter
     # faster than half the sample period) holds for the exported one
     checked = convert(*gains, Tf=pid.Tf, Ts=pid.Ts, method=pid.method)
-    for warning in [*checked["warnings"], *pid.warnings]:
+    for warning in [*notes, *checked["warnings"], *pid.warnings]:
         text = warning.replace("filter_n or filter_tf", "--filter-n or --filter-tf")
         print(f"pidpole: warning: {text}", file=sys.stderr)
     if args.simulate is not None:
@@ -159,7 +190,7 @@ def cmd_export(args: argparse.Namespace) -> int:
         try:
             text = export_code(
                 pid, args.format, plant=plant, command=command, name=args.name,
-                units=args.units, proportional_band=args.proportional_band,
+                units=args.units, proportional_band=args.proportional_band, notes=notes,
             )  # fmt: skip
         except ValueError as exc:
             raise UsageError.of(exc) from None

@@ -17,9 +17,10 @@ that with ``b = c = 1`` and no limits it is exactly :func:`~.forms.discretize`'s
   ``I = u - P - D``, so that returning to automatic starts from it.
 
 The first sample takes ``e_prev = e`` and ``x_prev = x`` (no kick from an unknown past). A
-sample whose set point or measurement (or, tracking, the tracked value) is not a finite number
-(a failed sensor's NaN) holds the last command and leaves the state as it was, so the next good
-sample goes on from there (before any command: 0 within the limits). The back-calculation's
+sample whose set point or measurement is not a finite number (a failed sensor's NaN) holds the
+last command and leaves the state as it was, so the next good sample goes on from there (before
+any command: 0 within the limits); in manual mode the tracked value is still the command (a
+failed tracked value holds the last one). The back-calculation's
 sampled correction ``I += (Ts/Tt) (u - v)`` converges only for ``Ts/Tt < 2`` (it alternates
 above 1): a tracking time below ``Ts/2`` is refused, one below ``Ts`` warned of; the default,
 ``sqrt(Ti Td)`` (``Ti`` for a PI) as the time responses take it, is at least ``Ts``.
@@ -40,13 +41,44 @@ from ..choices import ANTI_WINDUP, DISCRETIZATIONS, EXPORT_NAME
 from ..exceptions import OptionError
 from .forms import filter_time, standard_form
 
-__all__ = ["DEFAULT_NAME", "EXPORT_FORMATS", "DiscretePid", "export_code"]
+__all__ = ["DEFAULT_NAME", "EXPORT_FORMATS", "DiscretePid", "check_name", "export_code"]
 
 EXPORT_FORMATS = ("c", "st", "python")
 #: the generated code's name (C struct and functions; the ST block and the Python class take
 #: it upper-cased and in CamelCase): two controllers in one program need two names
 DEFAULT_NAME = EXPORT_NAME
-_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]{0,31}")
+#: a letter, then letters, digits and single underscores, not at the end: valid in C, in
+#: Python and as an IEC 61131-3 identifier (which allows neither "__" nor a trailing "_")
+_NAME = re.compile(r"[A-Za-z](?:_?[A-Za-z0-9])*")
+_MATH = (
+    "acos asin atan atan2 ceil cos cosh exp fabs floor fmod frexp ldexp log log10 modf pow sin "
+    "sinh sqrt tan tanh acosh asinh atanh cbrt copysign erf erfc exp2 expm1 fdim fma fmax fmin "
+    "hypot ilogb lgamma llrint llround log1p log2 logb lrint lround nan nearbyint nextafter "
+    "nexttoward remainder remquo rint round scalbln scalbn tgamma trunc"
+).split()
+#: what the name must not be (compared case-blind: IEC 61131-3 identifiers are): C's keywords,
+#: main and <math.h>'s names, IEC 61131-3's keywords, types and standard functions and blocks,
+#: and the generated code's own variables
+_RESERVED = frozenset(
+    w.lower()
+    for w in (
+        "auto break case char const continue default do double else enum extern float for goto "
+        "if inline int long register restrict return short signed sizeof static struct switch "
+        "typedef union unsigned void volatile while main isfinite isnan isinf isnormal signbit "
+        "fpclassify NAN INFINITY HUGE_VAL HUGE_VALF HUGE_VALL math_errhandling "
+        "ACTION ARRAY OF AT CASE CONFIGURATION CONSTANT EN ENO EXIT FALSE F_EDGE FOR TO BY DO "
+        "FUNCTION FUNCTION_BLOCK INITIAL_STEP NOT MOD AND OR XOR PROGRAM WITH R_EDGE READ_ONLY "
+        "READ_WRITE REPEAT UNTIL RESOURCE ON RETAIN NON_RETAIN RETURN STEP STRUCT TASK "
+        "TRANSITION FROM TRUE TYPE VAR THEN ELSIF WHILE BOOL SINT INT DINT LINT USINT UINT UDINT "
+        "ULINT REAL LREAL TIME DATE TIME_OF_DAY TOD DATE_AND_TIME DT STRING WSTRING BYTE WORD "
+        "DWORD LWORD ABS SQRT LN LOG EXP SIN COS TAN ASIN ACOS ATAN ADD MUL SUB DIV MOVE SEL MAX "
+        "MIN LIMIT MUX GT GE EQ LE LT NE LEN LEFT RIGHT MID CONCAT INSERT DELETE REPLACE FIND "
+        "SHL SHR ROR ROL SR RS TP TON TOF CTU CTD CTUD R_TRIG F_TRIG "
+        "setpoint measurement track track_value u kp b c ci0 ci1 ad bd kb u_min u_max "
+        "conditional i_state d_state e_prev x_prev started e x pr d inc i v p"
+    ).split()
+    + [f + suffix for f in _MATH for suffix in ("", "f", "l")]
+)
 
 
 @dataclass(frozen=True)
@@ -169,7 +201,7 @@ class DiscretePid:
     @property
     def back_calculation(self) -> float:
         """``Ts / Tt`` of back-calculation (0 for the other modes or without integral)."""
-        if self.anti_windup != "back-calculation" or not math.isfinite(self.Tt):
+        if self.anti_windup != "back-calculation" or not math.isfinite(self.Tt) or self.Ki == 0:
             return 0.0
         return self.Ts / self.Tt
 
@@ -184,10 +216,12 @@ class DiscretePid:
         track: bool = False, track_value: float = 0.0,
     ) -> float:  # fmt: skip
         """One sample: the actuator command, ``state`` updated in place."""
-        if not (math.isfinite(setpoint) and math.isfinite(measurement)) or (
-            track and not math.isfinite(track_value)
-        ):
-            return state["u"]  # a failed input: hold the last command, keep the state
+        if track and not math.isfinite(track_value):
+            return state["u"]  # a failed manual value: hold the last command
+        if not (math.isfinite(setpoint) and math.isfinite(measurement)):
+            if track:  # manual mode goes on without the loop; the integral follows later
+                state["u"] = min(max(track_value, self.u_min), self.u_max)
+            return state["u"]  # a failed reading: hold the last command, keep the state
         ci0, ci1 = self.integral
         ad, bd = self.derivative
         e = setpoint - measurement
@@ -269,9 +303,9 @@ def _lit(v: float) -> str:
 
 def _safe(text: str) -> str:
     """``text`` on one line that cannot end a comment of any of the three languages: control
-    characters are spaces, ``*/`` ``(*`` ``*)`` are split."""
+    characters are spaces, ``*/`` ``(*`` ``*)`` and C's trigraphs (``??/``) are split."""
     flat = "".join(ch if ch.isprintable() else " " for ch in text)
-    for seq, cut in (("*/", "* /"), ("/*", "/ *"), ("(*", "( *"), ("*)", "* )")):
+    for seq, cut in (("*/", "* /"), ("/*", "/ *"), ("(*", "( *"), ("*)", "* )"), ("??", "? ?")):
         while seq in flat:
             flat = flat.replace(seq, cut)
     return flat
@@ -284,6 +318,7 @@ def _header(
     command: str | None,
     units: str = "s",
     proportional_band: bool = False,
+    notes: Sequence[str] = (),
 ) -> list[str]:
     from .. import __version__
     from .forms import convert
@@ -296,10 +331,10 @@ def _header(
     )
     unit = "min" if units == "min" else "s"
     band = f", PB = {st['PB']!r} %" if proportional_band and "PB" in st else ""
-    lines = [
+    lines = [  # no text of the user's on the first two lines: Python reads them for a coding
         "pidpole PID controller, generated: do not edit; regenerate with the command below.",
-        f"plant: {_safe(plant) if plant else 'not given'}",
         f"parallel: Kp = {pid.Kp!r}, Ki = {pid.Ki!r} (1/s), Kd = {pid.Kd!r} (s)",
+        f"plant: {_safe(plant) if plant else 'not given'}",
         f"standard: Kc = {st.get('Kc')!r}, Ti = {st.get('Ti')!r} {unit}, "
         f"Td = {st.get('Td')!r} {unit}{band}",
         f"derivative filter Tf = {pid.Tf!r} s; sample time Ts = {pid.Ts!r} s; "
@@ -311,7 +346,7 @@ def _header(
         f"call the step once every Ts = {pid.Ts!r} s; at start-up (or leaving manual) call it "
         "in tracking mode with the actuator's present value for a bumpless start",
         "a set point or measurement that is not a finite number holds the last command",
-        *(f"warning: {w}" for w in pid.warnings),
+        *(f"warning: {_safe(w)}" for w in [*notes, *pid.warnings]),
     ]
     return [f"{comment} {line}".rstrip() for line in lines]
 
@@ -359,13 +394,21 @@ static inline void {name}_init({name} *p)
 }}
 
 /* One sample. With track != 0 the output is track_value (limited) and the integral follows
-   it, so that the return to automatic is bumpless. An input that is not a finite number
-   holds the last command and leaves the state as it was. Returns the actuator command. */
+   it, so that the return to automatic is bumpless. A set point or measurement that is not a
+   finite number holds the last command (tracking: the tracked value) and leaves the state as
+   it was; compile without -ffast-math, which removes these checks. Returns the command. */
 static inline double {name}_update({name} *p, double setpoint, double measurement,
                                    int track, double track_value)
 {{
     double e, x, pr, d, inc, i, v, u;
-    if (!isfinite(setpoint) || !isfinite(measurement) || (track && !isfinite(track_value))) {{
+    if (track && !isfinite(track_value)) {{
+        return p->u;
+    }}
+    if (!isfinite(setpoint) || !isfinite(measurement)) {{
+        if (track) {{
+            u = track_value < p->u_min ? p->u_min : track_value;
+            p->u = u > p->u_max ? p->u_max : u;
+        }}
         return p->u;
     }}
     e = setpoint - measurement;
@@ -414,10 +457,8 @@ def _st(pid: DiscretePid, name: str, head_lines: list[str]) -> str:
     cond = "TRUE" if pid.anti_windup == "conditional" else "FALSE"
     big = _lit(1.7976931348623157e308)
     # NaN is the one value unequal to itself; an infinity is beyond the largest LREAL
-    bad = (
-        " OR ".join(f"({v} <> {v}) OR (ABS({v}) > {big})" for v in ("setpoint", "measurement"))
-        + f" OR (track AND ((track_value <> track_value) OR (ABS(track_value) > {big})))"
-    )
+    bad = " OR ".join(f"({v} <> {v}) OR (ABS({v}) > {big})" for v in ("setpoint", "measurement"))
+    bad_track = f"(track_value <> track_value) OR (ABS(track_value) > {big})"
     return f"""{head}
 FUNCTION_BLOCK {name.upper()}
 VAR_INPUT
@@ -455,7 +496,13 @@ VAR
     v : LREAL;
 END_VAR
 
-IF NOT ({bad}) THEN
+IF track AND ({bad_track}) THEN
+    u := u; (* a failed manual value: the last command holds *)
+ELSIF {bad} THEN
+    IF track THEN
+        u := LIMIT(u_min, track_value, u_max);
+    END_IF;
+ELSE
     e := setpoint - measurement;
     x := c * setpoint - measurement;
     IF NOT started THEN
@@ -525,9 +572,11 @@ class {cls}:
         self.started = False
 
     def _update(self, setpoint, measurement, track, track_value):
-        if not (math.isfinite(setpoint) and math.isfinite(measurement)) or (
-            track and not math.isfinite(track_value)
-        ):
+        if track and not math.isfinite(track_value):
+            return self.u
+        if not (math.isfinite(setpoint) and math.isfinite(measurement)):
+            if track:
+                self.u = min(max(track_value, self.U_MIN), self.U_MAX)
             return self.u
         e = setpoint - measurement
         x = self.C * setpoint - measurement
@@ -559,6 +608,23 @@ class {cls}:
 """
 
 
+def check_name(name: str) -> str:
+    """``name`` if it can name the generated code in C, IEC 61131-3 and Python (its class in
+    CamelCase), else :class:`OptionError`."""
+    import keyword
+
+    if not (len(name) <= 32 and _NAME.fullmatch(name)):
+        raise OptionError(
+            "name",
+            "must be a letter, then letters, digits and single underscores (not at the end), "
+            "at most 32 characters",
+        )
+    cls = "".join(part[:1].upper() + part[1:] for part in name.split("_"))
+    if name.lower() in _RESERVED or keyword.iskeyword(cls) or keyword.iskeyword(name):
+        raise OptionError("name", f"{name!r} is a reserved word of C, IEC 61131-3 or Python")
+    return name
+
+
 def export_code(
     pid: DiscretePid,
     format: str,
@@ -568,13 +634,15 @@ def export_code(
     name: str = DEFAULT_NAME,
     units: str = "s",
     proportional_band: bool = False,
+    notes: Sequence[str] = (),
 ) -> str:
     """The controller ``pid`` as source code: ``format`` ``"c"`` (a C99 header), ``"st"`` (an
     IEC 61131-3 function block) or ``"python"`` (a module), each opened by a comment saying
     what it is and how it was made. ``name`` names the C struct and functions (``name_init``,
     ``name_step``), the ST block (upper-cased) and the Python class (CamelCase), so that two
     controllers live in one program; ``units`` and ``proportional_band`` state the standard
-    form in the comment as :func:`~.forms.convert` does (the code works in seconds).
+    form in the comment as :func:`~.forms.convert` does (the code works in seconds); ``notes``
+    are warnings for the header (a controller that is not certified, say).
 
     Examples
     --------
@@ -588,10 +656,9 @@ def export_code(
     makers = {"c": _c, "st": _st, "python": _python}
     if format not in makers:
         raise OptionError("format", f"must be one of {', '.join(EXPORT_FORMATS)}")
-    if not _NAME.fullmatch(name):
-        raise OptionError("name", "must be a letter then up to 31 letters, digits or underscores")
+    check_name(name)
     if units not in ("s", "min"):
         raise OptionError("units", "must be s or min")
     comment = {"c": " *", "st": "(*", "python": "#"}[format]
-    head = _header(pid, comment, plant, command, units, proportional_band)
+    head = _header(pid, comment, plant, command, units, proportional_band, notes)
     return makers[format](pid, name, head)

@@ -7,8 +7,8 @@ and PID controller tuning", J. Process Control 13 (2003) 291-309):
 * a right-half-plane zero ``(-T s + 1)`` adds ``T`` to the delay (``e^{-T s}``);
 * a left-half-plane zero ``(T0 s + 1)`` is taken with its neighbouring lag ``tau0`` (the
   smallest lag ``>= T0``, else the largest) by his rules T1-T3, which depend on the model's
-  effective delay (docs/method.md §17): ``tau0 - T0`` is left as a lag when ``tau0 <= 5 theta``,
-  the gain scaled by ``T0/tau0`` when ``tau0 >= T0 >= 5 theta``, and so on;
+  effective delay without the pair (docs/method.md §17): ``tau0 - T0`` is left as a lag when
+  ``tau0 <= 5 theta``, the gain scaled by ``T0/tau0`` when ``tau0 >= T0 >= 5 theta``, and so on;
 * the second-order model keeps ``tau_1``, takes ``tau_2 + tau_3/2`` as its second lag and adds
   ``tau_3/2`` and every smaller lag to the delay;
 * the first-order model (``foptd``, as Skogestad tabulates it beside the second-order one) takes
@@ -197,34 +197,39 @@ def _zero_rule(
     T0: float, lags: list[float], theta: float, order: int
 ) -> tuple[float, list[float], str]:
     """Skogestad's rules T1-T3 for one zero ``(T0 s + 1)`` against a neighbouring lag
-    ``tau0``: ``(gain factor, the lags after, the rule in words)``. ``theta`` is the delay before
-    the lags' share; the rules need the final model's effective delay, found by iterating."""
+    ``tau0`` (the closest larger one, else the largest): ``(gain factor, the lags after, the
+    rule in words)``. ``theta`` is the delay before the lags' share.
+
+    The rules need the model's effective delay; it is taken as the model's without the zero
+    and its lag (the delay the other lags leave), not iterated through the lag rule T3 leaves:
+    that lag raises the delay, which raises ``5 theta``, which lengthens the lag, so an
+    iteration jumps at the boundary between T2 and T3. So taken, the rules meet at every
+    boundary (T1 = T2 at ``T0 = tau0``, T2 = T3 at ``T0 = 5 theta``, T1 = T1a at ``tau0 =
+    theta``, T1a = T1b at ``T0 = theta``). When T1 or T2 would leave the model fewer lags than
+    its order, the pair leaves the lag ``tau0 - T0`` (T3 with ``tau0`` itself), said so.
+    """
     larger = [tau for tau in lags if tau >= T0]
-    tau0 = min(larger) if larger else max(lags)  # the closest larger lag, else the largest
+    tau0 = min(larger) if larger else max(lags)
     rest = list(lags)
     rest.remove(tau0)
-    rule = ""
-    factor, left = 1.0, rest
     th = _model_delay(order, rest, theta)
-    for _ in range(20):
-        if T0 >= tau0:  # the zero is slower than every lag: rules T1, T1a, T1b
-            if tau0 >= th:
-                factor, left, rule = T0 / tau0, rest, "T1: gain T0/tau0"
-            elif T0 >= th:
-                factor, left, rule = T0 / th, rest, "T1a: gain T0/theta"
-            else:
-                factor, left, rule = 1.0, rest, "T1b: gain 1"
-        elif T0 >= 5.0 * th:
-            factor, left, rule = T0 / tau0, rest, "T2: gain T0/tau0"
+    need = max(order, 1)
+    if T0 >= tau0:  # the zero is slower than every lag: rules T1, T1a, T1b
+        if tau0 >= th:
+            factor, left, rule = T0 / tau0, rest, "T1: gain T0/tau0"
+        elif T0 >= th:
+            factor, left, rule = T0 / th, rest, "T1a: gain T0/theta"
         else:
-            tt = min(tau0, 5.0 * th)
-            factor = tt / tau0
-            left = sorted([*rest, tt - T0], reverse=True) if tt > T0 else rest
-            rule = f"T3: gain {factor:.6g}, lag {tt - T0:.6g}"
-        new = _model_delay(order, left, theta)
-        if new == th:
-            break
-        th = new
+            factor, left, rule = 1.0, rest, "T1b: gain 1"
+    elif T0 >= 5.0 * th and len(rest) >= need:
+        factor, left, rule = T0 / tau0, rest, "T2: gain T0/tau0"
+    else:
+        tt = tau0 if T0 >= 5.0 * th else min(tau0, 5.0 * th)
+        factor = tt / tau0
+        left = sorted([*rest, tt - T0], reverse=True) if tt > T0 else rest
+        rule = f"T3: gain {factor:.6g}, lag {tt - T0:.6g}"
+        if tt == tau0 and T0 >= 5.0 * th:
+            rule += " (T2 would leave fewer lags than the model's order)"
     return factor, left, f"LHP zero ({T0:.6g}s+1) against the lag {tau0:.6g}: rule {rule}"
 
 
@@ -273,7 +278,11 @@ def _reduce(
     k1, first, said1 = with_zeros(1)
     if said1 != said:
         steps += [f"first-order model: {w}" for w in said1]
-    foptd = (k1, first[0] + first[1] / 2.0, _model_delay(1, first, theta))
+    foptd = (
+        k1,
+        first[0] + (first[1] / 2.0 if len(first) > 1 else 0.0),
+        _model_delay(1, first, theta),
+    )
     tau1, tau2 = second[0], second[1]
     if len(second) > 2:
         tau2 += second[2] / 2.0

@@ -11,6 +11,7 @@ import itertools
 import json
 import shutil
 import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -314,3 +315,61 @@ def test_a_certified_controller_and_its_model_end_in_code(tmp_path):
                                            "zeta": 1.2}}))  # fmt: skip
     named = run("export", "--from-design", str(cert), "--model", str(model), "--ts", "0.1")
     assert "plant: TIC-101 (K 2, L 0.5, T 3, zeta 1.2)" in named.stdout, named.stdout
+    # a certificate with a filter: exported with that filter, another one refused
+    made = run("certify", "--plant", "G5", "--K-range", "0.95", "1.05", "--samples", "5000",
+               "--filter-n", "10", "--json")  # fmt: skip
+    filtered = json.loads(made.stdout)
+    cert.write_text(json.dumps(filtered), encoding="utf-8")
+    tf = filtered["filter"]["Tf"]
+    with_tf = run("export", "--from-design", str(cert), "--ts", "0.01")
+    assert with_tf.returncode == 0 and f"Tf = {tf!r} s" in with_tf.stdout, with_tf.stdout[:600]
+    assert_usage_error(run("export", "--from-design", str(cert), "--ts", "0.01", "--filter-n",
+                           "5"), "the certificate holds with its filter")  # fmt: skip
+    # a certification that failed exports with a warning, on stderr and in the code
+    cert.write_text(json.dumps({**filtered, "certified": False}), encoding="utf-8")
+    failed = run("export", "--from-design", str(cert), "--ts", "0.01", "--format", "st")
+    assert (
+        "NOT CERTIFIED" in failed.stderr
+        and "warning: this controller is NOT CERTIFIED" in failed.stdout
+    )
+
+
+def test_manual_mode_survives_a_failed_reading_and_a_p_controller_gets_no_integral():
+    pid = DiscretePid.design((1.0, 0.5, 0.0), Ts=0.1, u_limits=(0.0, 100.0))
+    state = pid.initial_state()
+    pid.step(state, 10.0, 0.0)
+    # the operator's value is the command although the measurement failed; state kept
+    assert [pid.step(state, 10.0, np.nan, True, v) for v in (20.0, 30.0, 140.0)] == [
+        20.0, 30.0, 100.0]  # fmt: skip
+    assert pid.step(state, 10.0, 0.0, True, np.nan) == 100.0  # a failed manual value holds
+    # back-calculation needs an integral: a P controller's saturation leaves nothing behind
+    p = DiscretePid.design((2.0, 0.0, 0.0), Ts=0.1, u_limits=(-1.0, 1.0), tracking_time=1.0)
+    st = p.initial_state()
+    for _ in range(50):
+        p.step(st, 5.0, 0.0)
+    assert p.back_calculation == 0.0 and p.step(st, 0.0, 0.0) == 0.0
+
+
+@pytest.mark.parametrize("name", ["none", "true", "int", "main", "if", "var", "a__b", "a_",
+                                  "exp", "sqrtf", "LIMIT", "u", "_x", "x" * 33])  # fmt: skip
+def test_a_name_that_is_no_identifier_everywhere_is_refused(name):
+    with pytest.raises(ValueError, match="name"):
+        export_code(DiscretePid.design(GAINS, Ts=0.1, N=8), "c", name=name)
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc is not installed")
+def test_a_plant_name_cannot_break_the_code(tmp_path):
+    pid = DiscretePid.design(GAINS, Ts=0.1, N=8)
+    plant = "reactor coding: nope ??/ */ *) (*\n#include <nothing.h>"
+    namespace: dict = {}
+    exec(compile(export_code(pid, "python", plant=plant), "m.py", "exec"), namespace)
+    path = tmp_path / "m.py"
+    path.write_text(export_code(pid, "python", plant=plant), encoding="utf-8")
+    ran = subprocess.run([sys.executable, str(path)], capture_output=True, text=True)
+    assert ran.returncode == 0, ran.stderr  # the file's own coding line is never the plant's
+    (tmp_path / "h.h").write_text(export_code(pid, "c", plant=plant), encoding="utf-8")
+    (tmp_path / "m.c").write_text('#include "h.h"\nint main(void) { return 0; }\n')
+    cc = subprocess.run(["gcc", "-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror",
+                         "-o", str(tmp_path / "m"), str(tmp_path / "m.c")],
+                        capture_output=True, text=True)  # fmt: skip
+    assert cc.returncode == 0, cc.stderr

@@ -97,11 +97,35 @@ def test_a_zero_slower_than_every_lag_follows_rules_t1(zero, gain, rule):
 
 
 @settings(max_examples=60, deadline=None)
-@given(st.floats(0.05, 40.0), st.floats(0.0, 3.0))
-def test_the_zero_rules_are_continuous_in_the_zero(t0, delay):
-    # at every boundary between rules the gains agree (T1 = T2 at T0 = tau0, T2 = T3 at
-    # T0 = 5 theta, ...): a zero moved by 1e-9 moves the model's gain by little
-    def gain(z):
-        return half_rule_of_lags(1.0, [30.0, 4.0, 1.0, 0.3], [z], delay=delay).plant.dc_gain
+@given(st.floats(0.06, 0.6), st.floats(-1.0, 1.0))
+def test_the_zero_rules_meet_at_the_boundary_of_t2_and_t3(delay, side):
+    # lags 30, 4, 1, 0.3 and a zero between 1 and 4: its neighbour is 4, the delay the other
+    # lags leave the second-order model is delay + 0.3/2, so T2 meets T3 at T0 = 5 theta
+    # (closed form of the rules: T2's T0/tau0 and T3's 5 theta/tau0 agree there)
+    boundary = 5.0 * (delay + 0.15)
+    z = boundary * (1.0 + 1e-9 * side)
+    r = half_rule_of_lags(1.0, [30.0, 4.0, 1.0, 0.3], [z], delay=delay)
+    assert r.plant.dc_gain == pytest.approx(boundary / 4.0, rel=1e-6)
+    assert r.lags == pytest.approx([30.0, 1.15], rel=1e-6)
+    assert r.delay == pytest.approx(delay + 0.15, rel=1e-6)
 
-    assert gain(t0 * (1 + 1e-9)) == pytest.approx(gain(t0), rel=1e-6)
+
+def test_the_zero_rules_do_not_jump_where_an_iteration_did():
+    # found by a review: iterating the delay through T3's new lag jumped from gain 1 to 0.31
+    below, above = (
+        half_rule_of_lags(1.0, [30.0, 4.0, 1.0, 0.3], [z], delay=0.1) for z in (1.2499, 1.2501)
+    )
+    assert below.plant.dc_gain == pytest.approx(above.plant.dc_gain, rel=1e-3)
+    assert below.delay == pytest.approx(above.delay, rel=1e-3)
+    f = [half_rule_of_lags(1.0, [10.0, 1.0, 0.01], [z], 0.1).foptd for z in (0.5249, 0.5251)]
+    assert f[0] == pytest.approx(f[1], rel=1e-3)
+
+
+def test_two_lags_and_a_lead_zero_keep_a_second_order_model():
+    # (s+1)/((10s+1)(2s+1)): T2 would take the lag 2 and leave one; the pair leaves 2 - 1
+    r = half_rule(([1.0, 1.0], [20.0, 12.0, 1.0]))
+    assert r.lags == pytest.approx([10.0, 1.0], rel=1e-9) and r.delay == 0.0
+    assert r.plant.dc_gain == pytest.approx(1.0, rel=1e-12)
+    assert any("fewer lags than the model's order" in s for s in r.steps)
+    # its first-order model takes T2 (one lag is enough): gain 1/2, lag 10
+    assert r.foptd == pytest.approx((0.5, 10.0, 0.0))
