@@ -114,6 +114,8 @@ class PlantIn(StrictModel):
             label = " ".join(v.split())  # the user's name for it, on one line
             if not label or not label.isprintable():
                 raise ValueError("a plant's name must be printable text")
+            if label.lower() in {k.lower() for k in _BENCH}:
+                raise ValueError(f"{label} names a bench plant: give yours another name")
             return label
         name = {k.lower(): k for k in _BENCH}.get(v.strip().lower())  # "g5" is G5
         if name is None:
@@ -143,6 +145,8 @@ class PlantIn(StrictModel):
             pass  # a bench plant
         elif any(p is None for p in params):
             raise ValueError("a plant needs a bench name or all of K, L, T, zeta")
+        elif self.foptd is not None and (self.foptd.dc_gain > 0) != ((self.K or 0.0) > 0):
+            raise ValueError("foptd's dc_gain must have the plant's sign (K's)")
         elif not 1e-9 <= abs(self.K or 0.0) * (self.T or 0.0) ** 2 <= 1e9:
             # beyond it the loop's coefficients leave the range the numerics are tested on
             raise ValueError("the steady-state gain |K T^2| must be within [1e-9, 1e9]")

@@ -1,5 +1,5 @@
 // pidpole's page: the HTTP API of this server, nothing else (no CDN, no build step).
-import { capText, fmt, ticks } from "./format.js";
+import { capText, fmt, tickLabel, ticks } from "./format.js";
 
 const $ = (id) => document.getElementById(id);
 const KEY = "pidpole.api-key";
@@ -305,12 +305,12 @@ function axes(svg, W, H, m, x0, x1, y0, y1, xlabel, ylabel) {
     // the last label ends at its tick so that it stays inside the figure
     const anchor = i === xt.length - 1 && x > W - m.r - 20 ? "end" : i === 0 && x < m.l + 20 ? "start" : "middle";
     svg.append(svgEl("line", { x1: x, x2: x, y1: H - m.b, y2: H - m.b + 4, stroke: "#5b6475" }));
-    svg.append(svgEl("text", { x, y: H - m.b + 14, "text-anchor": anchor, "font-size": 10, class: "tick-x" }, fmt(v, 3)));
+    svg.append(svgEl("text", { x, y: H - m.b + 14, "text-anchor": anchor, "font-size": 10, class: "tick-x" }, tickLabel(v, xt.length > 1 ? xt[1] - xt[0] : Math.abs(v) || 1)));
   });
   for (const v of yt) {
     const y = sy(v);
     svg.append(svgEl("line", { x1: m.l - 4, x2: m.l, y1: y, y2: y, stroke: "#5b6475" }));
-    svg.append(svgEl("text", { x: m.l - 6, y: y + 3, "text-anchor": "end", "font-size": 10, class: "tick-y" }, fmt(v, 3)));
+    svg.append(svgEl("text", { x: m.l - 6, y: y + 3, "text-anchor": "end", "font-size": 10, class: "tick-y" }, tickLabel(v, yt.length > 1 ? yt[1] - yt[0] : Math.abs(v) || 1)));
   }
 }
 

@@ -30,3 +30,11 @@ export function capText(pt, n, cap) {
     ? `(${pt} poles: the first ${num(cap)} of ${num(n)} rows; page through /v1/jobs/{id}/points with offset for the rest)`
     : `(${pt} poles: all ${num(n)} rows)`;
 }
+
+// a tick's label: as many significant digits as its step needs (a step is 1, 2 or 5 times a
+// power of ten: 101.5 is not "102"), at least three
+export function tickLabel(v, step) {
+  if (v === 0) return "0";
+  const digits = Math.floor(Math.log10(Math.abs(v))) - Math.floor(Math.log10(step)) + 1;
+  return fmt(v, Math.min(17, Math.max(3, digits)));
+}

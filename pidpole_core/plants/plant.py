@@ -101,6 +101,8 @@ class SOPTD:
                 raise OptionError("foptd", f"needs k != 0 and Tf > 0, got {self.foptd}")
             if not (math.isfinite(Lf) and Lf >= 0):
                 raise OptionError("foptd", f"needs Lf >= 0, got {self.foptd}")
+            if (k > 0) != (K > 0):
+                raise OptionError("foptd", f"its gain {k:g} must have the plant's sign (K {K:g})")
             object.__setattr__(self, "foptd", (k, Tf, Lf))
 
     # -- alternative constructors -------------------------------------------------------

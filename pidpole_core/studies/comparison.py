@@ -77,10 +77,11 @@ def compare(
         }
     classical = classical_controllers(plant, simc_tau_c=simc_tau_c)
     cfg = result.config
+    scale = [cfg.scale_note] if cfg.scale_note else []
     return {
         "plant": plant.to_dict(),
         "design": result.to_dict(),
         "controllers": rows,
         "recommended": recommend(result.robust, classical, max_ms=cfg.max_ms, min_pm=cfg.min_pm),
-        "notes": [*design_notes(plant), *absent.values()],
+        "notes": [*scale, *design_notes(plant), *absent.values()],
     }

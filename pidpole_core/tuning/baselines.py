@@ -270,7 +270,9 @@ def baseline_gains(
     return out
 
 
-def baseline_notes(plant: SOPTD, foptd: Sequence[float] | None = None) -> list[str]:
+def baseline_notes(
+    plant: SOPTD, foptd: Sequence[float] | None = None, *, range_note: bool = True
+) -> list[str]:
     """What a reader of the baselines should know: which first-order model AMIGO, IMC and
     SIMC-PI used, and where a rule is applied outside the plants its authors designed it for.
 
@@ -294,7 +296,7 @@ def baseline_notes(plant: SOPTD, foptd: Sequence[float] | None = None) -> list[s
             "AMIGO's rules are stated for essentially monotone step responses"
         )
     tau = normalised_dead_time(plant, foptd)
-    if tau < LAG_DOMINANT:
+    if range_note and tau < LAG_DOMINANT:  # (a design's notes say it once, for both)
         notes.append(
             f"normalised dead time Lf/(Lf + Tf) = {tau:.2g} < {LAG_DOMINANT}: a lag-dominant "
             "plant, where AMIGO's PID rule is conservative and every rule's result rests on "

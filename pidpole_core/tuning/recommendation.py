@@ -210,9 +210,10 @@ def design_notes(plant: SOPTD) -> list[str]:
     if tau < LAG_DOMINANT:
         notes.append(
             f"normalised dead time Lf/(Lf + Tf) = {tau:.2g} < {LAG_DOMINANT}: a lag-dominant "
-            "plant, where the dominant-pole designs tend to large Kd and high Ms; check Ms and "
-            "the recommendation, design with --max-ms, certify over the model's uncertainty "
-            "(pidpole certify), or use the classical rules (pidpole compare)"
+            "plant, where the dominant-pole designs tend to large Kd and high Ms and AMIGO's "
+            "PID rule is conservative; check Ms and the recommendation, design with --max-ms, "
+            "certify over the model's uncertainty (pidpole certify), or use the classical "
+            "rules (pidpole compare)"
         )
     elif tau > DELAY_DOMINANT:
         notes.append(
@@ -221,4 +222,4 @@ def design_notes(plant: SOPTD) -> list[str]:
             "Ti or Td or a high Ms; check the recommendation, certify over the model's "
             "uncertainty (pidpole certify), or use the classical rules (pidpole compare)"
         )
-    return notes + baseline_notes(plant)
+    return notes + baseline_notes(plant, range_note=False)

@@ -232,6 +232,8 @@ def test_an_absolute_box_on_a_slow_plant_is_noted_and_a_model_is_sampled_at_its_
     at_plant = run("design", *flags, "--samples", "2000", "--box-scale", "plant", "--json")
     assert "time scale" not in at_plant.stderr
     assert not any("time scale" in n for n in json.loads(at_plant.stdout)["notes"])
+    cmp = run("compare", *flags, "--samples", "2000", "--json", "--no-progress")
+    assert any("time scale is 74.19 s" in n for n in json.loads(cmp.stdout)["notes"])
     # an identified model's document is sampled at its own scale by default
     model = tmp_path / "slow.json"
     model.write_text(json.dumps({"plant": slow.to_dict()}), encoding="utf-8")

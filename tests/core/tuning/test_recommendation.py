@@ -133,6 +133,10 @@ def test_a_lag_dominant_plant_is_noted_and_the_bench_is_not():
     assert noted == ["G6"]
     assert "0.12 < 0.2" in ranged(test_bench()["G6"])[0]
     assert "pidpole certify" in ranged(test_bench()["G6"])[0]
+    # said once, for the method and for AMIGO's rule alike (the rules' own note is not repeated)
+    notes = design_notes(test_bench()["G6"])
+    assert sum("normalised dead time" in n for n in notes) == 1 and "AMIGO" in ranged(
+        test_bench()["G6"])[0]  # fmt: skip
 
 
 def test_a_delay_dominant_plant_is_noted():

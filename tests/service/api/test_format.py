@@ -80,12 +80,20 @@ def test_axis_ticks_are_round_at_least_four_and_inside_the_range():
         lo = rng.uniform(-5, 5) * scale
         ranges.append([lo, lo + rng.uniform(1e-3, 10) * scale])
     ranges += [[1.5e-10, 5.5e-10], [0.0, 1.0], [-1.0, 1.0], [2.1e-10, 4.1e-10]]
+    ranges += [[101.0, 103.0], [4.9, 4.901], [-3e-12, -1e-12]]  # labels once read 102, 102
     script = (
-        f"import {{ ticks }} from {json.dumps(FORMAT.as_uri())};\n"
-        f"console.log(JSON.stringify({json.dumps(ranges)}.map(([a, b]) => ticks(a, b))));\n"
+        f"import {{ tickLabel, ticks }} from {json.dumps(FORMAT.as_uri())};\n"
+        f"const all = {json.dumps(ranges)}.map(([a, b]) => ticks(a, b));\n"
+        "console.log(JSON.stringify(all));\n"
+        "console.log(JSON.stringify(all.map((t) => t.map((v) => tickLabel(v, t[1] - t[0])))));\n"
     )
-    [got] = _node(script)
-    for (lo, hi), t in zip(ranges, got, strict=True):
+    got, labels = _node(script)
+    for (lo, hi), t, shown in zip(ranges, got, labels, strict=True):
+        # every label distinct and the tick's number to a small part of the step
+        assert len(set(shown)) == len(shown), (lo, hi, shown)
+        assert all(
+            abs(float(a) - v) <= 1e-6 * (t[1] - t[0]) for a, v in zip(shown, t, strict=True)
+        ), shown
         span = hi - lo
         assert 4 <= len(t) <= 12, (lo, hi, t)
         assert all(lo - 1e-6 * span <= v <= hi + 1e-6 * span for v in t), (lo, hi, t)

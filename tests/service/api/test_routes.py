@@ -625,6 +625,12 @@ def test_a_plant_given_by_its_parameters_takes_the_users_name(sqlite_url):
             "body", "plant", "name"]  # fmt: skip
         part = c.post("/v1/jobs", json={**SMALL, "plant": {"name": "x", "K": 1.0}})
         assert part.status_code == 422
+        # a bench plant's name on other parameters would mislead: refused
+        bench = c.post("/v1/jobs", json={**SMALL, "plant": {**plant, "name": "g5"}})
+        assert bench.status_code == 422 and "names a bench plant" in bench.text
+        flipped = {**plant, "foptd": {"dc_gain": -1.0, "T": 1.0, "L": 1.0}}
+        opposite = c.post("/v1/jobs", json={**SMALL, "plant": flipped})
+        assert opposite.status_code == 422 and "plant's sign" in opposite.text
         twice = c.post(
             "/v1/studies", json={"plants": [{**plant, "name": "A"}, {**plant, "name": "A"}]}
         )
