@@ -216,12 +216,15 @@ def test_convert_takes_the_same_options_everywhere():
 
 
 def test_export_takes_the_same_options_everywhere():
-    from pidpole_core.implement.export import DiscretePid
+    from pidpole_core.implement.export import DiscretePid, export_code
 
-    keywords = {CONVERT_NAMES.get(k, k) for k in _keywords(DiscretePid.design)}
+    # the controller's options and the code's (its name, the header's units); the plant and
+    # the command the header names come from the caller
+    code = _keywords(export_code) - {"plant", "command", "notes"}
+    keywords = {CONVERT_NAMES.get(k, k) for k in _keywords(DiscretePid.design)} | code
     http = set(api_schemas.ExportIn.model_fields) - {"gains", "format", "plant"}
     cli = set(_dests(_command("export"))) - {"gains", "format", "from_design", "pole_type",
-                                               "output", "simulate"}  # fmt: skip
+                                               "output", "simulate", "plant", "model"}  # fmt: skip
     assert keywords == http == cli
     choices_cli = {a.dest: a.choices for a in _command("export")._actions if a.choices}
     assert tuple(choices_cli["anti_windup"]) == choices.ANTI_WINDUP

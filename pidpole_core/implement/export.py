@@ -323,12 +323,11 @@ def _header(
     from .. import __version__
     from .forms import convert
 
-    st = (
-        convert(pid.Kp, pid.Ki, pid.Kd, units=units, proportional_band=proportional_band)[
-            "standard"
-        ]
-        or {}
-    )
+    try:
+        std = convert(pid.Kp, pid.Ki, pid.Kd, units=units, proportional_band=proportional_band)
+        st = std["standard"] or {}
+    except ValueError:  # no standard form: Kp = 0 (an I controller)
+        st = {}
     unit = "min" if units == "min" else "s"
     band = f", PB = {st['PB']!r} %" if proportional_band and "PB" in st else ""
     lines = [  # no text of the user's on the first two lines: Python reads them for a coding
@@ -336,7 +335,9 @@ def _header(
         f"parallel: Kp = {pid.Kp!r}, Ki = {pid.Ki!r} (1/s), Kd = {pid.Kd!r} (s)",
         f"plant: {_safe(plant) if plant else 'not given'}",
         f"standard: Kc = {st.get('Kc')!r}, Ti = {st.get('Ti')!r} {unit}, "
-        f"Td = {st.get('Td')!r} {unit}{band}",
+        f"Td = {st.get('Td')!r} {unit}{band}"
+        if st
+        else "standard: none (the standard form needs Kp != 0)",
         f"derivative filter Tf = {pid.Tf!r} s; sample time Ts = {pid.Ts!r} s; "
         f"discretization: {pid.method}",
         f"set-point weights b = {pid.b!r}, c = {pid.c!r}; actuator limits "

@@ -274,6 +274,9 @@ def test_the_tracking_time_default_holds_for_any_gains_and_a_diverging_one_is_re
     for gains in ((0.0, 0.5, 0.0), (-0.23, -0.1, -0.4)):
         pid = DiscretePid.design(gains, Ts=0.1, Tf=0.05, u_limits=(-1.0, 1.0))
         assert pid.Tt >= pid.Ts and pid.warnings == []
+        for fmt_ in ("c", "st", "python"):  # Kp = 0 has no standard form: said, no error
+            assert "pidpole PID controller" in export_code(pid, fmt_)
+    assert "standard: none" in export_code(DiscretePid.design((0.0, 0.5, 0.0), Ts=0.1), "c")
     # I += (Ts/Tt)(u - v) while saturated: a factor 1 - Ts/Tt per sample, so Ts/Tt < 2
     with pytest.raises(ValueError, match="tracking_time"):
         DiscretePid.design((2.0, 4.0, 0.0), Ts=0.1, u_limits=(-1.0, 1.0), tracking_time=0.05)
