@@ -17,7 +17,9 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Query, Response, status
 from pydantic import BaseModel
 from sqlalchemy.orm import Session
+from starlette.concurrency import run_in_threadpool
 
+from pidpole.services.db import get_sessionmaker
 from pidpole.services.dispatch import Dispatcher
 from pidpole.services.queries import owned_by, page, status_filter
 from pidpole.services.settings import Settings
@@ -99,10 +101,17 @@ def resource_router(kind: JobKind) -> APIRouter:
     def own(values: dict[str, Any]) -> Any:
         return get_owned(values["session"], kind.model, values[id_param], values["owner"], noun)
 
-    def submit(**v: Any) -> BaseModel:
-        row = kind.submit(v["session"], v["settings"], v["owner"], v["dispatcher"], v["request"])
-        v["response"].headers["Location"] = f"{prefix}/{row.id}"
-        return kind.to_out(row)
+    async def submit(**v: Any) -> BaseModel:
+        # the whole submission in one worker thread, its session opened and closed there: a
+        # session dependency and a plain function would hop to a thread three times
+        def work() -> tuple[str, BaseModel]:
+            with get_sessionmaker(v["settings"].database_url)() as session:
+                row = kind.submit(session, v["settings"], v["owner"], v["dispatcher"], v["request"])
+                return row.id, kind.to_out(row)
+
+        row_id, out = await run_in_threadpool(work)
+        v["response"].headers["Location"] = f"{prefix}/{row_id}"
+        return out
 
     if kind.submit_route:
         router.add_api_route(
@@ -113,7 +122,6 @@ def resource_router(kind: JobKind) -> APIRouter:
                 [
                     parameter("request", kind.request),
                     parameter("response", Response),
-                    session,
                     parameter("settings", SettingsDep),
                     owner,
                     parameter("dispatcher", DispatcherDep),

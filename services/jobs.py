@@ -6,7 +6,7 @@ The steps that compute are in :mod:`pidpole.services.steps`; how shard data is s
 
 from __future__ import annotations
 
-from sqlalchemy import update
+from sqlalchemy import insert, update
 from sqlalchemy.orm import Session
 
 from pidpole_core.exceptions import OptionError
@@ -15,7 +15,7 @@ from pidpole_core.tuning.sampling import BLOCK_SIZE, DesignSpace, n_blocks
 
 from .db import session_scope
 from .errors import InvalidRequest
-from .models import Job, Shard, Study, end_run, utcnow
+from .models import Job, Shard, Study, end_run, new_id, utcnow
 from .schemas import JobIn
 from .units import job_task_ids
 
@@ -47,22 +47,43 @@ def shard_plan(samples: int, shard_samples: int) -> list[tuple[int, int]]:
     return [(a, min(a + per, total)) for a in range(0, total, per)]
 
 
-def create_job(session: Session, job_in: JobIn, owner: str | None, shard_samples: int) -> Job:
-    """Insert a queued job and its shards (the caller commits, then dispatches)."""
+def create_job(
+    session: Session,
+    job_in: JobIn,
+    owner: str | None,
+    shard_samples: int,
+    study: tuple[str, str] | None = None,
+) -> Job:
+    """Insert a queued job and its shards (the caller commits, then dispatches); ``study``
+    is ``(study id, plant name)`` for a study's job. The rows are written by two INSERTs,
+    not through the session's unit of work (a submission is mostly that bookkeeping): the
+    returned job, with its shards, is transient, what the caller dispatches and answers with."""
     cfg = build_config(job_in)
     notes = job_in.plant.with_notes()[1]  # what the delay floor changed: into the result
     plan = shard_plan(cfg.samples, shard_samples)
     job = Job(
+        id=new_id(),
         owner=owner,
         status="queued",
         request=job_in.model_dump(mode="json"),
         config=cfg.to_record() | ({"notes": notes} if notes else {}),
         n_shards=len(plan),
         shards_done=0,
+        created_at=utcnow(),
+        recoveries=0,
+        study_id=None if study is None else study[0],
+        study_plant=None if study is None else study[1],
     )
-    job.shards = [Shard(index=i, first_block=a, last_block=b) for i, (a, b) in enumerate(plan)]
-    session.add(job)
-    session.flush()
+    columns = ("id", "owner", "status", "request", "config", "n_shards", "shards_done",
+               "created_at", "recoveries", "study_id", "study_plant")  # fmt: skip
+    session.execute(insert(Job).values({c: getattr(job, c) for c in columns}))
+    rows = [
+        {"job_id": job.id, "index": i, "first_block": a, "last_block": b, "status": "queued",
+         "attempts": 0}
+        for i, (a, b) in enumerate(plan)
+    ]  # fmt: skip
+    session.execute(insert(Shard), rows)
+    job.shards = [Shard(**r) for r in rows]
     return job
 
 

@@ -98,10 +98,7 @@ def create_study(session: Session, study_in: StudyIn, owner: str | None, shard_s
             preset=study_in.preset,
             **study_in.method_options(),
         )
-        job = create_job(session, job_in, owner, shard_samples)
-        job.study_id, job.study_plant = study.id, name
-        jobs.append(job)
-    session.flush()
+        jobs.append(create_job(session, job_in, owner, shard_samples, study=(study.id, name)))
     return study, jobs
 
 

@@ -5,23 +5,22 @@ Errors are typed (:mod:`pidpole.services.errors`): the API maps them to 422, 429
 
 from __future__ import annotations
 
+import functools
 import threading
 from collections import defaultdict
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from sqlalchemy import func, select
+from sqlalchemy import bindparam, func, select
 from sqlalchemy.orm import Session
 
 from pidpole_core.exceptions import DataError, OptionError
 from pidpole_core.fleet import LoopData, fleet_steps
 
-from .db import insert_for
 from .dispatch import Dispatcher
 from .errors import InvalidRequest, QueueUnavailable, TooManyActive
 from .jobs import create_job, fail_job
 from .models import ACTIVE, Admission, Job, Run, Study, utcnow
-from .queries import owned_by
 from .runs import certification_config, create_run, fail_run, first_units
 from .schemas import CertificationIn, FleetOptions, JobIn, StudyIn
 from .settings import Settings
@@ -46,6 +45,44 @@ def _admission(owner: str | None) -> threading.Lock:
     return _ADMISSIONS[owner or ""]
 
 
+@functools.cache
+def _admission_statements(
+    dialect: str, model: type[Job] | type[Study] | type[Run], keyless: bool
+) -> tuple[Any, Any]:
+    """The two statements of an admission, built once (a submission spent more of its time
+    building SQL than running it): the upsert that takes the key's lock (a row lock on
+    PostgreSQL, the write lock on SQLite) and the query of the key's active count and the
+    samples it has to go, summed by the database (JSON extraction on SQLite and PostgreSQL
+    alike: a key's queued jobs are never loaded), a run's budget (a certification's nominal
+    design, a fleet's loops x samples) with them."""
+    from sqlalchemy.dialects import postgresql, sqlite
+
+    dialect_insert = postgresql.insert if dialect == "postgresql" else sqlite.insert
+    stmt = dialect_insert(Admission).values(owner=bindparam("owner"), touched_at=bindparam("now"))
+    lock = stmt.on_conflict_do_update(
+        index_elements=[Admission.owner], set_={"touched_at": stmt.excluded.touched_at}
+    )
+
+    def mine(m: Any) -> Any:
+        return m.owner.is_(None) if keyless else m.owner == bindparam("owner")
+
+    where = [mine(model), model.status.in_(ACTIVE)]
+    if model is Job:
+        where.append(Job.study_id.is_(None))  # a study's jobs count as the study
+    active = select(func.count()).select_from(model).where(*where).scalar_subquery()
+    jobs = (
+        select(func.coalesce(func.sum(Job.request["samples"].as_integer()), 0))
+        .where(mine(Job), Job.status.in_(ACTIVE))
+        .scalar_subquery()
+    )
+    runs = (
+        select(func.coalesce(func.sum(Run.config["budget"].as_integer()), 0))
+        .where(mine(Run), Run.status.in_(ACTIVE))
+        .scalar_subquery()
+    )
+    return lock, select(active, jobs, runs)
+
+
 def _admit(
     session: Session,
     model: type[Job] | type[Study] | type[Run],
@@ -59,34 +96,10 @@ def _admit(
     key are admitted one at a time, so the limits hold exactly (a row lock on PostgreSQL, the
     database's write lock on SQLite)."""
     key, now = owner or "", utcnow()
-    insert = insert_for(session)
-    # one upsert takes the key's lock (a row lock on PostgreSQL, the write lock on SQLite)
-    stmt = insert(Admission).values(owner=key, touched_at=now)
-    session.execute(
-        stmt.on_conflict_do_update(index_elements=[Admission.owner], set_={"touched_at": now})
-    )
+    lock, counts = _admission_statements(session.get_bind().dialect.name, model, owner is None)
+    session.execute(lock, {"owner": key, "now": now})
+    active, jobs_running, runs_running = session.execute(counts, {"owner": owner}).one()
     noun = {Study: "studies", Run: "runs"}.get(model, "jobs")
-    where = [owned_by(model, owner), model.status.in_(ACTIVE)]
-    if model is Job:
-        where.append(Job.study_id.is_(None))  # a study's jobs count as the study
-    # the count and the samples to go in one query; the samples summed by the database (JSON
-    # extraction on SQLite and PostgreSQL alike): a key's hundreds of queued jobs are never
-    # loaded to be counted, and a run's budget (a certification's nominal design, a fleet's
-    # loops x samples) counts with them
-    jobs_samples = (
-        select(func.coalesce(func.sum(Job.request["samples"].as_integer()), 0))
-        .where(owned_by(Job, owner), Job.status.in_(ACTIVE))
-        .scalar_subquery()
-    )
-    runs_samples = (
-        select(func.coalesce(func.sum(Run.config["budget"].as_integer()), 0))
-        .where(owned_by(Run, owner), Run.status.in_(ACTIVE))
-        .scalar_subquery()
-    )
-    active_q = select(func.count()).select_from(model).where(*where).scalar_subquery()
-    active, jobs_running, runs_running = session.execute(
-        select(active_q, jobs_samples, runs_samples)
-    ).one()
     if active >= settings.max_active_jobs_per_key:
         raise TooManyActive(
             f"{active} {noun} are active for this key; wait for one to finish", retry_after
@@ -158,8 +171,7 @@ def submit_job(
         "job",
         {"job_id": job.id},
     )
-    session.refresh(job)
-    return job
+    return job  # as committed (queued): a status read gives what happened since
 
 
 def submit_study(

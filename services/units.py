@@ -101,15 +101,14 @@ def add_dispatch_rows(s: Session, ids: Mapping[Unit, str]) -> None:
         for u, tid in ids.items()
     ]
     insert = insert_for(s)
-    for start in range(0, len(rows), 500):
-        stmt = insert(Task).values(rows[start : start + 500])
-        # a unit dispatched again keeps its heartbeat: a running copy stays visible
-        s.execute(
-            stmt.on_conflict_do_update(
-                index_elements=[Task.key],
-                set_={"task_id": stmt.excluded.task_id, "dispatched_at": now},
-            )
-        )
+    stmt = insert(Task)
+    # a unit dispatched again keeps its heartbeat: a running copy stays visible. One statement
+    # executed for all rows (its compiled form cached), not a VALUES list built per call
+    upsert = stmt.on_conflict_do_update(
+        index_elements=[Task.key],
+        set_={"task_id": stmt.excluded.task_id, "dispatched_at": stmt.excluded.dispatched_at},
+    )
+    s.execute(upsert, rows)
 
 
 def task_rows(s: Session, keys: Sequence[str]) -> dict[str, Task]:
