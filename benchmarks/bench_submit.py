@@ -97,8 +97,9 @@ def main(argv: list[str] | None = None) -> int:
         many["ratio_p99"] = many["post"]["p99_ms"] / many["healthz"]["p99_ms"]
         report[f"{args.clients}_clients"] = many
     r = redis.Redis(db=DB)
-    for key in r.scan_iter(f"{prefix}*"):
-        r.delete(key)
+    for pattern in (f"{prefix}*", f"_kombu.binding*.{prefix}*"):  # the queues, their bindings
+        for key in r.scan_iter(pattern):
+            r.delete(key)
     r.close()
     if args.json:
         print(json.dumps(report, indent=2))

@@ -44,3 +44,28 @@ def test_service_benchmark_runs_at_small_size():
     report = json.loads(out.stdout)
     assert report["shards"] == 3 and report["submit_latency_median_ms"] > 0
     assert report["kernel_ceiling_2_over_1"] > 0 and 0 < report["reduction_share_of_work"] < 1
+
+
+def test_submission_benchmark_runs_at_small_size():
+    import redis
+
+    try:
+        redis.Redis.from_url("redis://127.0.0.1:6379/13", socket_connect_timeout=1).ping()
+        up = True
+    except Exception:
+        up = False
+    require(up, "Redis not reachable at 127.0.0.1:6379 (the submission benchmark needs it)")
+    out = subprocess.run(
+        [sys.executable, str(BENCH / "bench_submit.py"), "--requests", "10", "--clients", "2",
+         "--json"],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr[-3000:]
+    report = json.loads(out.stdout)
+    for part in ("one_client", "2_clients"):
+        assert report[part]["post"]["median_ms"] > 0 and report[part]["ratio_median"] > 0
+    # the benchmark leaves nothing behind in its Redis database
+    left = redis.Redis(db=13)
+    assert not list(left.scan_iter("bench-*")) and not list(
+        left.scan_iter("_kombu.binding*.bench-*")
+    )
