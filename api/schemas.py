@@ -7,7 +7,7 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from pidpole.services.schemas import PlantIn, PoleType, Range, StrictModel
 from pidpole_core.choices import EXPORT_NAME
@@ -302,6 +302,16 @@ class ExportIn(StrictModel):
     )
     units: Literal["s", "min"] = Field("s", description="Ti, Td in the header: s or min")
     proportional_band: bool = Field(False, description="also PB = 100/Kc in the header")
+
+    @field_validator("name")
+    @classmethod
+    def _identifier(cls, v: str) -> str:
+        from pidpole_core.implement.export import check_name
+
+        try:
+            return check_name(v)
+        except ValueError as exc:  # a reserved word of C, IEC 61131-3 or Python: the field's
+            raise ValueError(str(exc).removeprefix("name ")) from None
 
     @model_validator(mode="after")
     def _one_filter(self) -> ExportIn:

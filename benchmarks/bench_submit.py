@@ -47,16 +47,7 @@ def _stats(values: list[float]) -> dict[str, float]:
     return {"median_ms": 1e3 * statistics.median(values), "p99_ms": 1e3 * percentile(values, 0.99)}
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--requests", type=int, default=400, help="of each kind, one client (400)")
-    ap.add_argument("--clients", type=int, default=20, help="concurrent clients (20)")
-    ap.add_argument("--json", action="store_true", help="print the figures as JSON")
-    args = ap.parse_args(argv)
-
-    prefix = f"bench-{uuid.uuid4().hex[:8]}-"
-    broker = f"redis://127.0.0.1:6379/{DB}"
-    report: dict[str, object] = {}
+def _measure(args: argparse.Namespace, broker: str, prefix: str, report: dict[str, object]) -> None:
     with pidpole_server("pidpole-submit-", broker, queue_prefix=prefix,
                         max_active_jobs_per_key=10**6,
                         max_active_samples_per_key=10**15) as base:  # fmt: skip
@@ -96,11 +87,26 @@ def main(argv: list[str] | None = None) -> int:
         many["ratio_median"] = many["post"]["median_ms"] / many["healthz"]["median_ms"]
         many["ratio_p99"] = many["post"]["p99_ms"] / many["healthz"]["p99_ms"]
         report[f"{args.clients}_clients"] = many
-    r = redis.Redis(db=DB)
-    for pattern in (f"{prefix}*", f"_kombu.binding*.{prefix}*"):  # the queues, their bindings
-        for key in r.scan_iter(pattern):
-            r.delete(key)
-    r.close()
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--requests", type=int, default=400, help="of each kind, one client (400)")
+    ap.add_argument("--clients", type=int, default=20, help="concurrent clients (20)")
+    ap.add_argument("--json", action="store_true", help="print the figures as JSON")
+    args = ap.parse_args(argv)
+
+    prefix = f"bench-{uuid.uuid4().hex[:8]}-"
+    broker = f"redis://127.0.0.1:6379/{DB}"
+    report: dict[str, object] = {}
+    try:
+        _measure(args, broker, prefix, report)
+    finally:  # the queues and their bindings, whatever happened
+        r = redis.Redis(db=DB)
+        for pattern in (f"{prefix}*", f"_kombu.binding*.{prefix}*"):
+            for key in r.scan_iter(pattern):
+                r.delete(key)
+        r.close()
     if args.json:
         print(json.dumps(report, indent=2))
     else:

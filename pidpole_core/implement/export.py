@@ -20,10 +20,12 @@ The first sample takes ``e_prev = e`` and ``x_prev = x`` (no kick from an unknow
 sample whose set point or measurement is not a finite number (a failed sensor's NaN) holds the
 last command and leaves the state as it was, so the next good sample goes on from there (before
 any command: 0 within the limits); in manual mode the tracked value is still the command (a
-failed tracked value holds the last one). The back-calculation's
-sampled correction ``I += (Ts/Tt) (u - v)`` converges only for ``Ts/Tt < 2`` (it alternates
-above 1): a tracking time below ``Ts/2`` is refused, one below ``Ts`` warned of; the default,
-``sqrt(Ti Td)`` (``Ti`` for a PI) as the time responses take it, is at least ``Ts``.
+failed tracked value holds the last one), and the next good sample takes the integral from
+that command, so that a return to automatic across a failed reading is bumpless too. The
+back-calculation's sampled correction ``I += (Ts/Tt) (u - v)`` converges only for ``Ts/Tt <
+2`` (it alternates above 1): a tracking time below ``Ts/2`` is refused, one below ``Ts`` warned
+of; the default, ``sqrt(Ti Td)`` (``Ti`` for a PI) as the time responses take it, is at least
+``Ts``.
 """
 
 from __future__ import annotations
@@ -166,8 +168,6 @@ class DiscretePid:
         """What a reader of the code should know of its settings."""
         out = []
         kb = self.back_calculation
-        if kb > 1.0 and math.isfinite(self.u_min + self.u_max - self.u_min):
-            pass
         if kb > 1.0 and (math.isfinite(self.u_min) or math.isfinite(self.u_max)):
             out.append(
                 f"tracking time Tt = {self.Tt:.4g} s below Ts = {self.Ts:.4g} s: the "
@@ -209,7 +209,8 @@ class DiscretePid:
 
     def initial_state(self) -> dict[str, float]:
         hold = min(max(0.0, self.u_min), self.u_max)
-        return {"I": 0.0, "D": 0.0, "e_prev": 0.0, "x_prev": 0.0, "started": 0.0, "u": hold}
+        return {"I": 0.0, "D": 0.0, "e_prev": 0.0, "x_prev": 0.0, "started": 0.0, "u": hold,
+                "resync": 0.0}  # fmt: skip
 
     def step(
         self, state: dict[str, float], setpoint: float, measurement: float,
@@ -219,8 +220,10 @@ class DiscretePid:
         if track and not math.isfinite(track_value):
             return state["u"]  # a failed manual value: hold the last command
         if not (math.isfinite(setpoint) and math.isfinite(measurement)):
-            if track:  # manual mode goes on without the loop; the integral follows later
+            if track:  # manual mode goes on without the loop; the next good sample takes
+                # the integral from the command (bumpless even when it is automatic)
                 state["u"] = min(max(track_value, self.u_min), self.u_max)
+                state["started"], state["resync"] = 0.0, 1.0
             return state["u"]  # a failed reading: hold the last command, keep the state
         ci0, ci1 = self.integral
         ad, bd = self.derivative
@@ -235,6 +238,9 @@ class DiscretePid:
         if track:
             u = min(max(track_value, self.u_min), self.u_max)
             i = u - p - d
+        elif state["resync"]:  # back from manual across a failed reading: from its command
+            u = state["u"]
+            i = u - p - d
         else:
             v = p + i + d
             u = min(max(v, self.u_min), self.u_max)
@@ -243,7 +249,7 @@ class DiscretePid:
             elif self.anti_windup == "conditional" and (u < v or u > v) and inc * (v - u) > 0:
                 i -= inc  # saturated, and the increment pushed further in: undone
         state["I"], state["D"], state["e_prev"], state["x_prev"] = i, d, e, x
-        state["u"] = u
+        state["u"], state["resync"] = u, 0.0
         return u
 
     def simulate(
@@ -370,7 +376,7 @@ typedef struct {{
     double kp, b, c, ci0, ci1, ad, bd, kb, u_min, u_max;
     int conditional;
     double i, d, e_prev, x_prev, u;
-    int started;
+    int started, resync;
 }} {name};
 
 static inline void {name}_init({name} *p)
@@ -392,6 +398,7 @@ static inline void {name}_init({name} *p)
     p->x_prev = 0.0;
     p->u = {hold};
     p->started = 0;
+    p->resync = 0;
 }}
 
 /* One sample. With track != 0 the output is track_value (limited) and the integral follows
@@ -409,6 +416,8 @@ static inline double {name}_update({name} *p, double setpoint, double measuremen
         if (track) {{
             u = track_value < p->u_min ? p->u_min : track_value;
             p->u = u > p->u_max ? p->u_max : u;
+            p->started = 0;
+            p->resync = 1;
         }}
         return p->u;
     }}
@@ -426,6 +435,9 @@ static inline double {name}_update({name} *p, double setpoint, double measuremen
     if (track) {{
         u = track_value < p->u_min ? p->u_min : (track_value > p->u_max ? p->u_max : track_value);
         i = u - pr - d;
+    }} else if (p->resync) {{
+        u = p->u;
+        i = u - pr - d;
     }} else {{
         v = pr + i + d;
         u = v < p->u_min ? p->u_min : (v > p->u_max ? p->u_max : v);
@@ -439,6 +451,7 @@ static inline double {name}_update({name} *p, double setpoint, double measuremen
     p->e_prev = e;
     p->x_prev = x;
     p->u = u;
+    p->resync = 0;
     return u;
 }}
 
@@ -488,6 +501,7 @@ VAR
     e_prev : LREAL := 0.0;
     x_prev : LREAL := 0.0;
     started : BOOL := FALSE;
+    resync : BOOL := FALSE;
     e : LREAL;
     x : LREAL;
     pr : LREAL;
@@ -502,6 +516,8 @@ IF track AND ({bad_track}) THEN
 ELSIF {bad} THEN
     IF track THEN
         u := LIMIT(u_min, track_value, u_max);
+        started := FALSE;
+        resync := TRUE;
     END_IF;
 ELSE
     e := setpoint - measurement;
@@ -518,6 +534,8 @@ ELSE
     IF track THEN
         u := LIMIT(u_min, track_value, u_max);
         i := u - pr - d;
+    ELSIF resync THEN
+        i := u - pr - d;
     ELSE
         v := pr + i + d;
         u := LIMIT(u_min, v, u_max);
@@ -530,6 +548,7 @@ ELSE
     d_state := d;
     e_prev := e;
     x_prev := x;
+    resync := FALSE;
 END_IF;
 END_FUNCTION_BLOCK
 """
@@ -571,6 +590,7 @@ class {cls}:
         self.x_prev = 0.0
         self.u = min(max(0.0, self.U_MIN), self.U_MAX)
         self.started = False
+        self.resync = False
 
     def _update(self, setpoint, measurement, track, track_value):
         if track and not math.isfinite(track_value):
@@ -578,6 +598,7 @@ class {cls}:
         if not (math.isfinite(setpoint) and math.isfinite(measurement)):
             if track:
                 self.u = min(max(track_value, self.U_MIN), self.U_MAX)
+                self.started, self.resync = False, True
             return self.u
         e = setpoint - measurement
         x = self.C * setpoint - measurement
@@ -590,6 +611,9 @@ class {cls}:
         if track:
             u = min(max(track_value, self.U_MIN), self.U_MAX)
             i = u - pr - d
+        elif self.resync:
+            u = self.u
+            i = u - pr - d
         else:
             v = pr + i + d
             u = min(max(v, self.U_MIN), self.U_MAX)
@@ -597,6 +621,7 @@ class {cls}:
             if self.CONDITIONAL and (u < v or u > v) and inc * (v - u) > 0:
                 i -= inc
         self.i, self.d, self.e_prev, self.x_prev, self.u = i, d, e, x, u
+        self.resync = False
         return u
 
     def step(self, setpoint, measurement):

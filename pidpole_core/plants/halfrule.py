@@ -205,15 +205,16 @@ def _zero_rule(
     that lag raises the delay, which raises ``5 theta``, which lengthens the lag, so an
     iteration jumps at the boundary between T2 and T3. So taken, the rules meet at every
     boundary (T1 = T2 at ``T0 = tau0``, T2 = T3 at ``T0 = 5 theta``, T1 = T1a at ``tau0 =
-    theta``, T1a = T1b at ``T0 = theta``). When T1 or T2 would leave the model fewer lags than
-    its order, the pair leaves the lag ``tau0 - T0`` (T3 with ``tau0`` itself), said so.
+    theta``, T1a = T1b at ``T0 = theta``). When the pair would leave the model fewer lags
+    than its order (two lags and a lead zero, for the second-order model), it leaves the lag
+    ``tau0 - T0`` whatever the delay (T3 with ``tau0`` itself, continuous in ``T0``); a zero
+    slower than both lags of such a plant is refused.
     """
     larger = [tau for tau in lags if tau >= T0]
     tau0 = min(larger) if larger else max(lags)
     rest = list(lags)
     rest.remove(tau0)
     th = _model_delay(order, rest, theta)
-    need = max(order, 1)
     if T0 >= tau0:  # the zero is slower than every lag: rules T1, T1a, T1b
         if tau0 >= th:
             factor, left, rule = T0 / tau0, rest, "T1: gain T0/tau0"
@@ -221,15 +222,17 @@ def _zero_rule(
             factor, left, rule = T0 / th, rest, "T1a: gain T0/theta"
         else:
             factor, left, rule = 1.0, rest, "T1b: gain 1"
-    elif T0 >= 5.0 * th and len(rest) >= need:
+    elif len(rest) < order:
+        # the pair must leave a lag, whatever the delay (continuous in T0): T3 with tau0
+        factor, left = 1.0, sorted([*rest, tau0 - T0], reverse=True)
+        rule = f"T3 with tau0: lag {tau0 - T0:.6g} (the model keeps its {order} lags)"
+    elif T0 >= 5.0 * th:
         factor, left, rule = T0 / tau0, rest, "T2: gain T0/tau0"
     else:
-        tt = tau0 if T0 >= 5.0 * th else min(tau0, 5.0 * th)
+        tt = min(tau0, 5.0 * th)
         factor = tt / tau0
         left = sorted([*rest, tt - T0], reverse=True) if tt > T0 else rest
         rule = f"T3: gain {factor:.6g}, lag {tt - T0:.6g}"
-        if tt == tau0 and T0 >= 5.0 * th:
-            rule += " (T2 would leave fewer lags than the model's order)"
     return factor, left, f"LHP zero ({T0:.6g}s+1) against the lag {tau0:.6g}: rule {rule}"
 
 

@@ -345,6 +345,10 @@ def test_manual_mode_survives_a_failed_reading_and_a_p_controller_gets_no_integr
     assert [pid.step(state, 10.0, np.nan, True, v) for v in (20.0, 30.0, 140.0)] == [
         20.0, 30.0, 100.0]  # fmt: skip
     assert pid.step(state, 10.0, 0.0, True, np.nan) == 100.0  # a failed manual value holds
+    # back to automatic at the first good reading, from the manual command: bumpless
+    pid.step(state, 10.0, np.nan, True, 40.0)
+    assert pid.step(state, 10.0, 2.0) == 40.0
+    assert abs(pid.step(state, 10.0, 2.0) - 40.0) < 1.0  # then the loop goes on from there
     # back-calculation needs an integral: a P controller's saturation leaves nothing behind
     p = DiscretePid.design((2.0, 0.0, 0.0), Ts=0.1, u_limits=(-1.0, 1.0), tracking_time=1.0)
     st = p.initial_state()

@@ -126,6 +126,17 @@ def test_two_lags_and_a_lead_zero_keep_a_second_order_model():
     r = half_rule(([1.0, 1.0], [20.0, 12.0, 1.0]))
     assert r.lags == pytest.approx([10.0, 1.0], rel=1e-9) and r.delay == 0.0
     assert r.plant.dc_gain == pytest.approx(1.0, rel=1e-12)
-    assert any("fewer lags than the model's order" in s for s in r.steps)
+    assert any("keeps its 2 lags" in s for s in r.steps)
+    # and so on both sides of T0 = 5 theta (a review found a jump there: gain 0.15 -> 1)
+    side = [half_rule_of_lags(1.0, [10.0, 1.0], [z], 0.3) for z in (1.4999, 1.5001)]
+    assert side[0].plant.dc_gain == pytest.approx(side[1].plant.dc_gain, rel=1e-9)
+    assert side[0].lags == pytest.approx(side[1].lags, rel=1e-3)
+    # a kept complex pair needs no real lag: the zero takes T2 there (no fallback)
+    pair = half_rule(([0.05, 1.0], np.polymul([1.0, 1.0], [100.0, 10.0, 1.0])), delay=0.01)
+    gains = [
+        half_rule(([t0, 1.0], np.polymul([1.0, 1.0], [100.0, 10.0, 1.0])), 0.01).plant.dc_gain
+        for t0 in (0.0499, 0.0501)
+    ]
+    assert gains[0] == pytest.approx(gains[1], rel=1e-2) and pair.lags == []
     # its first-order model takes T2 (one lag is enough): gain 1/2, lag 10
     assert r.foptd == pytest.approx((0.5, 10.0, 0.0))

@@ -444,8 +444,9 @@ def test_export_route_gives_the_librarys_code_in_each_format(sqlite_url):
             pid, "c", plant="G5", command="POST /v1/export", name="tic101", units="min",
             proportional_band=True)  # fmt: skip
         assert "tic101_step" in r.text and "PB = 50.0 %" in r.text
-        bad = c.post("/v1/export", json={**body, "name": "1 bad"})
-        assert bad.status_code == 422 and bad.json()["detail"][0]["loc"] == ["body", "name"]
+        for name in ("1 bad", "int", "a__b", "pid_", "main", "u"):  # reserved in C, ST or Python
+            bad = c.post("/v1/export", json={**body, "name": name})
+            assert bad.status_code == 422 and bad.json()["detail"][0]["loc"] == ["body", "name"]
         bad = c.post("/v1/export", json={**body, "anti_windup": "back-calculation",
                                           "tracking_time": 0.01})  # fmt: skip
         assert bad.status_code == 422
