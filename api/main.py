@@ -29,6 +29,7 @@ from pidpole_core.tuning.pipeline.compiled import warm_up
 from .answers import collapse
 from .deps import ComputeSlots
 from .limits import HttpDetails, RequestLimits
+from .offload import Offload
 from .routes import (
     certifications,
     convert,
@@ -119,6 +120,7 @@ def create_app(settings: Settings | None = None, *, migrate: bool | None = None)
         yield
         sweeper.stop()
         dispatcher.shutdown()
+        app.state.offload.shutdown()
 
     # the docs pages' scripts and styles are served from the package (fastapi-offline), not
     # a CDN: /docs and /redoc work with no internet
@@ -132,6 +134,7 @@ def create_app(settings: Settings | None = None, *, migrate: bool | None = None)
     )
     app.state.settings = settings
     app.state.compute_slots = ComputeSlots(settings.compute_slots)
+    app.state.offload = Offload(settings.fit_processes)
     app.add_middleware(RequestLimits, settings=settings)
     app.add_middleware(HttpDetails)  # outermost: its headers are on every answer
 

@@ -91,15 +91,22 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--many", type=int, default=100, help="connections of phase 2 (100)")
     ap.add_argument("--seconds", type=float, default=10.0, help="length of each phase (10)")
     ap.add_argument("--json", action="store_true", help="print the figures as JSON")
+    ap.add_argument(
+        "--fit-processes", type=int, help="the server's PIDPOLE_FIT_PROCESSES (its default: 1)"
+    )
+    ap.add_argument("--large-only", action="store_true", help="only the large log's part")
     args = ap.parse_args(argv)
 
-    with pidpole_server("pidpole-bench-") as base:
+    extra = {} if args.fit_processes is None else {"fit_processes": args.fit_processes}
+    empty: dict[str, Any] = {"goodput_per_10s": 0.0, "answers": {}, "reads": {}}
+    with pidpole_server("pidpole-bench-", **extra) as base:
         httpx.post(f"{base}/v1/evaluate", json=EVALUATE, timeout=60).raise_for_status()
         job = httpx.post(
             f"{base}/v1/jobs", json={"plant": {"name": "G5"}, "samples": 2000}, timeout=60
         ).json()
-        few = _burst(base, args.few, args.seconds, [])
-        many = _burst(base, args.many, args.seconds, [f"/v1/jobs/{job['id']}", "/healthz"])
+        few = empty if args.large_only else _burst(base, args.few, args.seconds, [])
+        many = empty if args.large_only else _burst(
+            base, args.many, args.seconds, [f"/v1/jobs/{job['id']}", "/healthz"])  # fmt: skip
         # a large log just under the row limit: read, parsed and fitted off the event loop
         rows = "".join(
             f"{0.01 * k:.2f},{int(k >= 500)},{0.0 if k < 600 else 1 - 0.999 ** (k - 600):.6f}\n"
@@ -109,9 +116,12 @@ def main(argv: list[str] | None = None) -> int:
         health: list[float] = []
         done = threading.Event()
 
+        answered: list[int] = []
+
         def post_big() -> None:
-            httpx.post(f"{base}/v1/identify", content=big,
-                       headers={"Content-Type": "text/csv"}, timeout=120)  # fmt: skip
+            r = httpx.post(f"{base}/v1/identify", content=big,
+                           headers={"Content-Type": "text/csv"}, timeout=120)  # fmt: skip
+            answered.append(r.status_code)
             done.set()
 
         sender = threading.Thread(target=post_big, daemon=True)
@@ -133,6 +143,7 @@ def main(argv: list[str] | None = None) -> int:
             "p99_ms": 1e3 * percentile(health, 0.99) if health else None,
             "max_ms": 1e3 * max(health) if health else None,
             "n": len(health),
+            "status": answered[0] if answered else None,
         },
         "cpus": os.cpu_count(),
     }

@@ -50,6 +50,13 @@ class Settings(BaseSettings):
     compute_slots: int = Field(
         2, ge=1, description="synchronous computations (evaluate, identify, ...) at once"
     )
+    fit_processes: int = Field(
+        1,
+        ge=0,
+        le=64,
+        description="processes that parse and fit /v1/identify's logs (0: a worker thread of "
+        "the API process, whose other answers then wait while a large log is fitted)",
+    )
     compute_wait: float = Field(
         2.0, ge=0, description="seconds a synchronous computation waits for a slot (then 503)"
     )

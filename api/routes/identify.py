@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Any
+from typing import Annotated, Any, cast
 
 import numpy as np
 from fastapi import APIRouter, HTTPException, Query, Request, status
-from starlette.concurrency import run_in_threadpool
 
 from pidpole_core.choices import STRUCTURES
 from pidpole_core.exceptions import DataError, OptionError
@@ -24,6 +23,7 @@ from ..deps import (
     SettingsDep,
 )
 from ..limits import line_ends
+from ..offload import Offload
 from ..schemas import IdentificationOut, IdentifyIn
 
 router = APIRouter(prefix="/v1", tags=["identify"], responses=AUTH_RESPONSES | BUSY_RESPONSES)
@@ -80,34 +80,53 @@ async def identify_model(
     """Fit a model with its true delay to ``{"t", "u", "y"}`` as JSON, or to a ``text/csv``
     body (a log as loggers write it) whose columns the query parameters name. Submit the
     document's ``plant``, with its ``sample_interval``, to ``/v1/jobs`` next."""
-    # the body has arrived whole, within its size and row limits (RequestLimits); parsing it
-    # runs in a worker thread, so a large one never stalls the event loop
+    # the body has arrived whole, within its size and row limits (RequestLimits); parsing and
+    # fitting it run in a process of the fit pool (api.offload), so that a large log never
+    # holds this process's interpreter: the other answers, /healthz among them, go on
     raw = await request.body()
     kind = request.headers.get("content-type", "").split(";")[0].strip().lower()
-    limit = settings.max_identify_rows
+    options: dict[str, Any] | None = None
     if kind == "text/csv":
         if structure not in STRUCTURES:
             raise unprocessable(("query", "structure"), f"choose one of {', '.join(STRUCTURES)}")
         values = (time, input, output, delimiter, decimal, time_unit)
         # the reader's options are this route's query parameters of the same names
-        options: dict[str, Any] = dict(zip(READER_OPTIONS, values, strict=True))
-        log = await run_in_threadpool(_read_log, raw, limit, options)
+        options = dict(zip(READER_OPTIONS, values, strict=True))
+    offload = cast(Offload, request.app.state.offload)
+    limit = settings.max_identify_rows
+    out: dict[str, Any] = await offload.run(
+        identify_body, raw, options, limit, structure, initial_input, curves
+    )
+    return out
+
+
+def identify_body(
+    raw: bytes,
+    options: dict[str, Any] | None,
+    limit: int,
+    structure: str,
+    initial_input: float | None,
+    curves: bool,
+) -> dict[str, Any]:
+    """The identification document of a request's body: a log (``options``: the reader's, as
+    the query gave them) or JSON (``options`` None), or the HTTP error that says what is wrong
+    with it. Module-level, so that a pool process can run it."""
+    if options is not None:
+        log = _read_log(raw, limit, options)
         t, u, y = log.t, log.u, log.y
         if initial_input is None:
             initial_input = log.initial_input
         where: tuple[str, ...] = ("query",)
         fields = {"t": ("time",), "u": ("input",), "y": ("output",)}
     else:
-        body = await run_in_threadpool(read_json, raw, IdentifyIn)
+        body = read_json(raw, IdentifyIn)
         if max(len(body.t), len(body.u), len(body.y)) > limit:
             raise HTTPException(status.HTTP_413_CONTENT_TOO_LARGE, f"at most {limit} rows")
         structure, initial_input = body.structure, body.initial_input
         t, u, y = (np.asarray(v, dtype=float) for v in (body.t, body.u, body.y))
         where, fields = ("body",), {}
     try:
-        result = await run_in_threadpool(
-            identify, t, u, y, structure=structure, initial_input=initial_input
-        )
+        result = identify(t, u, y, structure=structure, initial_input=initial_input)
     except ValueError as exc:
         raise invalid(exc, fields, where) from None
     doc: dict[str, Any] = result.to_dict()

@@ -358,6 +358,17 @@ def test_identify_json_and_csv_give_the_library_document(sqlite_url):
         # the identified plant is a job's plant as it stands
         job = c.post("/v1/jobs", json={"plant": r.json()["plant"], "samples": 1000})
         assert job.status_code == 202, job.text
+        bad = c.post("/v1/identify?time=time&input=cv&output=nope", content=csv_body,
+                     headers={"Content-Type": "text/csv"})  # fmt: skip
+    # the fit in a pool process (the default) or in a thread of the API: the same answers
+    with client_for(sqlite_url, fit_processes=0) as c:
+        threaded = c.post("/v1/identify?time=time&input=cv&output=pv", content=csv_body,
+                          headers={"Content-Type": "text/csv"})  # fmt: skip
+        assert threaded.json() == want
+        again = c.post("/v1/identify?time=time&input=cv&output=nope", content=csv_body,
+                       headers={"Content-Type": "text/csv"})  # fmt: skip
+    assert bad.status_code == again.status_code == 422 and bad.json() == again.json()
+    assert bad.json()["detail"][0]["loc"][:2] == ["query", "output"]
 
 
 def test_identify_bad_data_is_422_naming_the_field_and_too_many_rows_413(sqlite_url):
