@@ -1,6 +1,6 @@
 """Work that holds the interpreter for long, in a pool of processes: a large log's parse and
-fit (``/v1/identify``) would otherwise hold the API process's GIL for a second and stall
-every other answer, ``/healthz`` among them (docs/scaling.md).
+fit (``/v1/identify``) or a fleet's body (``/v1/fleets``) would otherwise hold the API
+process's GIL for seconds and stall every other answer, ``/healthz`` among them.
 
 ``PIDPOLE_FIT_PROCESSES`` processes (started with ``spawn``: no copy of the server's threads
 and connections), created at the first use and stopped with the app; ``0`` runs the work in

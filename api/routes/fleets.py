@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import io
 import math
-from typing import Annotated, Any
+from typing import Annotated, Any, cast
 
 import numpy as np
 from fastapi import HTTPException, Query, Request, Response, status
@@ -27,6 +27,7 @@ from pidpole_core.plants.logs import decode
 
 from ..answers import MAX_OFFSET, collapse, get_owned, read_json, require_succeeded, unprocessable
 from ..deps import DispatcherDep, OwnerDep, SessionDep, SettingsDep
+from ..offload import Offload
 from ..resource import SUBMIT_RESPONSES, JobKind, resource_router
 from ..schemas import FleetLoopsPage, FleetOut, FleetPage, FleetResultOut, Progress
 
@@ -123,6 +124,7 @@ async def submit_fleet_route(
     "y"}], "current": {loop: [Kp, Ki, Kd]}, ...options}``; 202 with ``Location``."""
     raw = await request.body()
     kind = request.headers.get("content-type", "").split(";")[0].strip().lower()
+    offload = cast(Offload, request.app.state.offload)
     current = None
     if kind == "text/csv":
         if loop is None:
@@ -137,20 +139,14 @@ async def submit_fleet_route(
             raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, collapse(errors)) from None
         columns = {"loop": loop, "time": time, "input": input, "output": output,
                    "delimiter": delimiter, "decimal": decimal, "time_unit": time_unit}  # fmt: skip
-        loops = await run_in_threadpool(_read_csv, raw, columns, settings.max_fleet_loops)
+        # parsed in the fit pool's process (api.offload): a plant's long CSV would hold this
+        # process's interpreter for seconds
+        loops = await offload.run(_read_csv, raw, columns, settings.max_fleet_loops)
         record: dict[str, Any] = {"format": "csv", **columns, **options.model_dump()}
     else:
-        body = await run_in_threadpool(read_json, raw, FleetIn)
-        rows = sum(len(d.t) for d in body.loops)
-        if rows > settings.max_fleet_rows:  # before any array is made of them
-            raise HTTPException(
-                status.HTTP_413_CONTENT_TOO_LARGE, f"at most {settings.max_fleet_rows} samples"
-            )
-        if len(body.loops) > settings.max_fleet_loops:
-            raise unprocessable(("body", "loops"), f"at most {settings.max_fleet_loops} loops")
-        options = FleetOptions.model_validate(body.model_dump(exclude={"loops", "current"}))
-        loops = [_loop_of(d) for d in body.loops]
-        current = body.current
+        options, loops, current = await offload.run(
+            _read_json, raw, settings.max_fleet_rows, settings.max_fleet_loops
+        )
         record = {"format": "json", **options.model_dump()}
     record["loops"] = len(loops)
     run = await run_in_threadpool(
@@ -158,6 +154,21 @@ async def submit_fleet_route(
     )
     response.headers["Location"] = f"/v1/fleets/{run.id}"
     return _out(run)
+
+
+def _read_json(
+    raw: bytes, max_rows: int, max_loops: int
+) -> tuple[FleetOptions, list[LoopData], dict[str, Any] | None]:
+    """The options, loops and current controllers of a JSON body, or its 413/422 (the
+    samples counted before any array is made of them)."""
+    body = read_json(raw, FleetIn)
+    rows = sum(len(d.t) for d in body.loops)
+    if rows > max_rows:
+        raise HTTPException(status.HTTP_413_CONTENT_TOO_LARGE, f"at most {max_rows} samples")
+    if len(body.loops) > max_loops:
+        raise unprocessable(("body", "loops"), f"at most {max_loops} loops")
+    options = FleetOptions.model_validate(body.model_dump(exclude={"loops", "current"}))
+    return options, [_loop_of(d) for d in body.loops], body.current
 
 
 def _loop_of(d: Any) -> LoopData:
