@@ -15,6 +15,7 @@ import multiprocessing
 import threading
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
 from fastapi import HTTPException
@@ -62,7 +63,16 @@ class Offload:
             kind, value = await run_in_threadpool(_call, fn, args)
         else:
             loop = asyncio.get_running_loop()
-            kind, value = await loop.run_in_executor(self._executor(), _call, fn, args)
+            pool = self._executor()
+            try:
+                kind, value = await loop.run_in_executor(pool, _call, fn, args)
+            except BrokenProcessPool:  # a pool process died (killed, out of memory): anew
+                with self._lock:
+                    if self._pool is pool:
+                        self._pool = None
+                raise HTTPException(
+                    503, "the fitting process stopped; try again", headers={"Retry-After": "1"}
+                ) from None
         if kind == "http":
             status, detail, headers = value
             raise HTTPException(status, detail, headers=headers or None)

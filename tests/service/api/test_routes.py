@@ -647,3 +647,23 @@ def test_a_plant_given_by_its_parameters_takes_the_users_name(sqlite_url):
             "/v1/studies", json={"plants": [{**plant, "name": "A"}, {**plant, "name": "A"}]}
         )
         assert twice.status_code == 422 and "A given more than once" in twice.text
+
+
+def test_a_fit_process_that_dies_is_a_503_and_the_next_request_is_answered(sqlite_url):
+    import os
+    import signal
+
+    t, u, y = _step_data(test_bench()["G2"])
+    body = {"t": t.tolist(), "u": u.tolist(), "y": y.tolist()}
+    with client_for(sqlite_url) as c:
+        assert c.post("/v1/identify", json=body).status_code == 200
+        pool = (
+            c.app.state.offload._pool
+        )  # the process that fitted it, killed as the OOM killer would
+        for pid in list(pool._processes):
+            os.kill(pid, signal.SIGKILL)
+        time.sleep(0.5)
+        dead = c.post("/v1/identify", json=body)
+        assert dead.status_code == 503 and dead.headers["Retry-After"] == "1"
+        again = c.post("/v1/identify", json=body)  # a new pool
+        assert again.status_code == 200, again.text
