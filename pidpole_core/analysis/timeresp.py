@@ -33,6 +33,7 @@ __all__ = [
     "ANTI_WINDUP",
     "Responses",
     "default_horizon",
+    "default_tracking_time",
     "pade_invariance",
     "pole_zero_map",
     "responses",
@@ -99,7 +100,7 @@ def _exact_responses(
     b, c = weights
     K, L, w, z = plant.K, plant.L, plant.omega, plant.zeta
     lo, hi = limits if limits is not None else (-math.inf, math.inf)
-    Tt = _tracking_time(gains) if tracking_time is None else float(tracking_time)
+    Tt = default_tracking_time(gains) if tracking_time is None else float(tracking_time)
     M = int(steps_per_delay)
     h = L / M
     n_steps = math.ceil(t_end / h)
@@ -145,7 +146,7 @@ def _exact_responses(
     return t, out
 
 
-def _tracking_time(gains: Gains) -> float:
+def default_tracking_time(gains: Gains) -> float:
     """The back-calculation's tracking time: ``sqrt(Ti Td)`` (the rule of thumb of Astrom and
     Hagglund), ``Ti`` without a derivative."""
     Kp, Ki, Kd = gains

@@ -357,6 +357,15 @@ def space_from_args(args: argparse.Namespace) -> DesignSpace:
         raise UsageError.of(exc) from None
 
 
+def say_scale_note(plant: SOPTD, box_scale: str) -> None:
+    """On stderr, before the work: the design's note on an absolute box far from the plant's
+    time scale (:attr:`DesignConfig.scale_note`; the document's notes repeat it after)."""
+    if plant.L > 0:
+        note = DesignConfig(plant, 1, 0, box_scale=box_scale).scale_note
+        if note is not None:
+            print(f"pidpole: note: {note}", file=sys.stderr)
+
+
 def design_options(args: argparse.Namespace, plant: SOPTD | None = None) -> dict[str, Any]:
     """The keyword arguments of :func:`pidpole_core.design` the design arguments give: the
     box, the method's options (:data:`~pidpole_core.tuning.pipeline.config.METHOD_OPTIONS`, one
@@ -366,10 +375,8 @@ def design_options(args: argparse.Namespace, plant: SOPTD | None = None) -> dict
     options = {name: getattr(args, name) for name in METHOD_OPTIONS}
     if options["box_scale"] is None:
         options["box_scale"] = "plant" if getattr(args, "model", None) else "absolute"
-    if plant is not None and plant.L > 0:
-        note = DesignConfig(plant, 1, 0, box_scale=options["box_scale"]).scale_note
-        if note is not None:  # said before the work, and in the document's notes after it
-            print(f"pidpole: note: {note}", file=sys.stderr)
+    if plant is not None:
+        say_scale_note(plant, options["box_scale"])
     return {
         "space": space_from_args(args),
         **options,

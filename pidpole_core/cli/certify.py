@@ -9,7 +9,7 @@ import sys
 from typing import Any
 
 from ..choices import BOX_SCALES, PRESET_NAMES
-from ._args import UsageError, add_plant_arguments, count, plant_from_args
+from ._args import UsageError, add_plant_arguments, count, plant_from_args, say_scale_note
 from ._output import fmt, print_json
 
 #: the region's flags, by parameter
@@ -93,7 +93,6 @@ def _region(args: argparse.Namespace, plant: Any) -> Any:
 
 def cmd_certify(args: argparse.Namespace) -> int:
     from ..certify import certify
-    from ..tuning.pipeline.config import DesignConfig
 
     plant = plant_from_args(args)
     region = _region(args, plant)
@@ -104,10 +103,7 @@ def cmd_certify(args: argparse.Namespace) -> int:
             raise UsageError(f"{flag} must be a finite number > 0")
     if args.max_mks is not None and args.filter_n is None and args.filter_tf is None:
         raise UsageError("--max-mks needs a derivative filter: --filter-n N or --filter-tf TF")
-    if plant.L > 0:
-        note = DesignConfig(plant, 1, 0, box_scale=args.box_scale).scale_note
-        if note is not None:
-            print(f"pidpole: note: {note}", file=sys.stderr)
+    say_scale_note(plant, args.box_scale)
     print("pidpole: certifying over the region (candidates, refinement, proof)", file=sys.stderr)
     try:
         result = certify(

@@ -150,7 +150,9 @@ class DiscretePid:
         if tracking_time is None:
             # sqrt(Ti Td) (Åström & Hägglund), Ti for a PI, as the time responses take it;
             # no faster than one sample (a pure I controller's Ti is 0)
-            tt = max(_tracking_time((kp, ki, kd)), float(Ts))
+            from ..analysis.timeresp import default_tracking_time
+
+            tt = max(default_tracking_time((kp, ki, kd)), float(Ts))
         else:
             tt = float(tracking_time)
             if not tt > 0:
@@ -286,12 +288,6 @@ class DiscretePid:
 
 
 # -- code ----------------------------------------------------------------------------------
-
-
-def _tracking_time(gains: tuple[float, float, float]) -> float:
-    from ..analysis.timeresp import _tracking_time as rule
-
-    return rule(gains)
 
 
 def _lit(v: float) -> str:

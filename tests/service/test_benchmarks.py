@@ -10,15 +10,19 @@ from tests.helpers import require
 BENCH = Path(__file__).resolve().parents[2] / "benchmarks"
 
 
-def test_service_benchmark_runs_at_small_size():
+def _require_redis(db: int, who: str) -> None:
     import redis
 
     try:
-        redis.Redis.from_url("redis://127.0.0.1:6379/14", socket_connect_timeout=1).ping()
+        redis.Redis.from_url(f"redis://127.0.0.1:6379/{db}", socket_connect_timeout=1).ping()
         up = True
     except Exception:
         up = False
-    require(up, "Redis not reachable at 127.0.0.1:6379 (the service benchmark needs it)")
+    require(up, f"Redis not reachable at 127.0.0.1:6379 ({who} needs it)")
+
+
+def test_service_benchmark_runs_at_small_size():
+    _require_redis(14, "the service benchmark")
     bench = BENCH / "bench_service.py"
     out = subprocess.run(
         [
@@ -49,12 +53,7 @@ def test_service_benchmark_runs_at_small_size():
 def test_submission_benchmark_runs_at_small_size():
     import redis
 
-    try:
-        redis.Redis.from_url("redis://127.0.0.1:6379/13", socket_connect_timeout=1).ping()
-        up = True
-    except Exception:
-        up = False
-    require(up, "Redis not reachable at 127.0.0.1:6379 (the submission benchmark needs it)")
+    _require_redis(13, "the submission benchmark")
     out = subprocess.run(
         [sys.executable, str(BENCH / "bench_submit.py"), "--requests", "10", "--clients", "2",
          "--json"],

@@ -77,6 +77,16 @@ def test_the_limits_hold_and_tracking_is_bumpless():
 CASES = list(itertools.product(DISCRETIZATIONS, ANTI_WINDUP))
 
 
+def _compile(source, *extra: str):
+    """``source`` compiled strictly (C99, every warning an error): the executable's path."""
+    exe = source.with_suffix("")
+    flags = ["-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror"]
+    cc = subprocess.run(["gcc", *flags, "-o", str(exe), str(source), *extra],
+                        capture_output=True, text=True)  # fmt: skip
+    assert cc.returncode == 0, cc.stderr
+    return exe
+
+
 @pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc is not installed")
 @pytest.mark.parametrize(("method", "anti_windup"), CASES)
 def test_the_compiled_c_header_equals_the_reference(tmp_path, method, anti_windup):
@@ -95,11 +105,7 @@ def test_the_compiled_c_header_equals_the_reference(tmp_path, method, anti_windu
         "    return 0;\n}\n",
         encoding="utf-8",
     )
-    exe = tmp_path / "pid"
-    flags = ["-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror", "-O2"]
-    cmd = ["gcc", *flags, "-o", str(exe), str(tmp_path / "main.c")]
-    cc = subprocess.run(cmd, capture_output=True, text=True)
-    assert cc.returncode == 0, cc.stderr
+    exe = _compile(tmp_path / "main.c", "-O2")
     r, y, track, values = _plant_floor()
     lines = "".join(
         f"{float(a)!r} {float(b)!r} {int(f)} {float(v)!r}\n"
@@ -253,11 +259,7 @@ def test_two_named_controllers_live_in_one_c_program(tmp_path):
         " loop2_step(&b, 1.0, 0.1 * k));\n    return 0;\n}\n",
         encoding="utf-8",
     )
-    exe = tmp_path / "two"
-    flags = ["-std=c99", "-Wall", "-Wextra", "-pedantic", "-Wfloat-equal", "-Werror"]
-    cc = subprocess.run(["gcc", *flags, "-o", str(exe), str(tmp_path / "main.c"), "-lm"],
-                        capture_output=True, text=True)  # fmt: skip
-    assert cc.returncode == 0, cc.stderr
+    exe = _compile(tmp_path / "main.c", "-Wfloat-equal", "-lm")
     out = np.array(subprocess.run([str(exe)], capture_output=True, text=True, check=True)
                    .stdout.split(), dtype=float).reshape(-1, 2)  # fmt: skip
     y = 0.1 * np.arange(50)
@@ -376,7 +378,4 @@ def test_a_plant_name_cannot_break_the_code(tmp_path):
     assert ran.returncode == 0, ran.stderr  # the file's own coding line is never the plant's
     (tmp_path / "h.h").write_text(export_code(pid, "c", plant=plant), encoding="utf-8")
     (tmp_path / "m.c").write_text('#include "h.h"\nint main(void) { return 0; }\n')
-    cc = subprocess.run(["gcc", "-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror",
-                         "-o", str(tmp_path / "m"), str(tmp_path / "m.c")],
-                        capture_output=True, text=True)  # fmt: skip
-    assert cc.returncode == 0, cc.stderr
+    _compile(tmp_path / "m.c")
