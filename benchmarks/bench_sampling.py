@@ -4,8 +4,13 @@ Run: ``.venv/bin/python benchmarks/bench_sampling.py`` (``--help`` for sizes).
 
 All methods decide stability of the same closed-loop polynomials in the same run:
 
-* pidpole's compiled kernel (numba: gains and an unrolled Routh test per sample), on one core,
-  and with ``--threads`` blocks side by side;
+* pidpole's sampling stage with the compiled kernel (``sample_shard``: the draws, gains and an
+  unrolled Routh test per sample, the per-block counts, sums, positions and packed masks the
+  reducer needs), on one core, and with ``--threads`` blocks side by side;
+* the compiled kernel alone (gains and Routh test only) on the same samples drawn beforehand:
+  issue 30's target is the stage within 1.15x of it; and the stage as a user's
+  ``pidpole design`` meets it, in a fresh process (its ``sampling_cpu_s``: numba's start in
+  the process, ~0.3 s, is in it);
 * pidpole's numpy path (block-seeded sampling, coefficient matching, vectorised Routh), the
   reference the compiled kernel equals bit for bit (checked here too); issue 14's target is
   the compiled kernel at <= 0.4x of it;
@@ -39,7 +44,8 @@ from _timing import median_time
 from pidpole_core import PRESETS, DesignConfig, gains, test_bench
 from pidpole_core.analysis.loop import loop_polynomial
 from pidpole_core.analysis.stability import eigen_stable, routh_hurwitz
-from pidpole_core.tuning.pipeline import sample_shard
+from pidpole_core.tuning.pipeline import compiled, sample_shard
+from pidpole_core.tuning.pipeline.kernel import _monic
 from pidpole_core.tuning.sampling import block_samples, n_blocks
 
 
@@ -86,6 +92,37 @@ def _peak_memory(samples: int, plant: str) -> dict:
     doc = json.loads(out.stdout)
     doc["baseline_rss_kb"] = int(base.stdout)
     return doc
+
+
+def _kernel_alone(config: DesignConfig) -> object:
+    """The compiled gains and Routh test of every design on samples drawn beforehand."""
+    loop = _monic(loop_polynomial(config.plant, config.pade_order))
+    specs = [
+        np.ascontiguousarray(block_samples(config.space, config.seed, b, config.samples))
+        for b in range(n_blocks(config.samples))
+    ]
+
+    def run() -> None:
+        for x in specs:
+            for pt in config.pole_types:
+                compiled.block_stability(
+                    loop, loop, config.pade_order, config.pade_order, pt, x, config.kp_from
+                )
+
+    return run
+
+
+def _cli_sampling(samples: int, plant: str, repeats: int) -> float:
+    """Median ``sampling_cpu_s`` of ``pidpole design`` in fresh processes (kernels cached)."""
+    out = []
+    for _ in range(repeats):
+        doc = subprocess.run(
+            [sys.executable, "-m", "pidpole_core.cli", "design", "--plant", plant, "--preset",
+             "published", "--samples", str(samples), "--json", "--no-progress"],
+            capture_output=True, text=True, check=True,
+        ).stdout  # fmt: skip
+        out.append(json.loads(doc)["timing"]["sampling_cpu_s"])
+    return float(np.median(out))
 
 
 def _first_use(plant: str) -> dict:
@@ -138,6 +175,9 @@ def main(argv=None) -> int:
     )
     t_numpy = median_time(lambda: sample_shard(config, 0, blocks, kernel="numpy"), args.repeats)
     t_pipe = median_time(lambda: sample_shard(config, 0, blocks, kernel="numba"), args.repeats)
+    kernel_alone = _kernel_alone(config)
+    t_kernel = median_time(kernel_alone, args.repeats)
+    t_cli = _cli_sampling(args.samples, args.plant, 3)
     t_threads = median_time(
         lambda: sample_shard(config, 0, blocks, kernel="numba", threads=args.threads),
         args.repeats,
@@ -161,6 +201,10 @@ def main(argv=None) -> int:
         "designs": designs,
         "plant": args.plant,
         "pipeline_s": t_pipe,
+        "kernel_alone_s": t_kernel,
+        "stage_over_kernel": t_pipe / t_kernel,
+        "cli_sampling_cpu_s": t_cli,
+        "cli_over_stage": t_cli / t_pipe,
         "numpy_path_s": t_numpy,
         "compiled_over_numpy": t_pipe / t_numpy,
         "compiled_identical_to_numpy": identical,
@@ -189,8 +233,16 @@ def main(argv=None) -> int:
         f"{args.plant}, one core (median of {args.repeats})"
     )
     print(
-        f"  pidpole compiled kernel  {t_pipe:8.3f} s   "
+        f"  pidpole sampling stage   {t_pipe:8.3f} s   "
         f"({report['ns_per_polynomial']:.1f} ns per polynomial)"
+    )
+    print(
+        f"  compiled kernel alone    {t_kernel:8.3f} s   stage / kernel alone "
+        f"{report['stage_over_kernel']:.2f}x (target <= 1.15x)"
+    )
+    print(
+        f"  'pidpole design' in a fresh process: sampling_cpu_s {t_cli:.3f} s, "
+        f"{report['cli_over_stage']:.2f}x the stage (median of 3; numba's start is in it)"
     )
     print(
         f"  pidpole numpy path       {t_numpy:8.3f} s   compiled / numpy "

@@ -23,6 +23,7 @@ __all__ = [
     "DesignSpace",
     "block_range",
     "block_samples",
+    "block_uniforms",
     "n_blocks",
     "split_blocks",
 ]
@@ -123,12 +124,31 @@ def block_samples(space: DesignSpace, seed: int, block: int, samples: int) -> np
 def _drawn(space: DesignSpace, seed: int, block: int, n: int) -> np.ndarray:
     # the last few blocks, read-only: a design in one process draws each block twice (to
     # sample it, then to regenerate the selected designs' points), ~1 ms each at 65536
-    rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(block,)))
-    # (n, 3) row-major: sample j takes draws 3j..3j+2 whatever the block length
-    u = rng.random((n, 3)).T
-    rows: np.ndarray = space.lows[:, None] + space.widths[:, None] * u
+    u = block_uniforms(seed, block, np.empty((n, 3)))
+    rows = np.empty((3, n))  # C order, as the compiled kernel reads it
+    for k, (low, width) in enumerate(zip(space.lows, space.widths, strict=True)):
+        # low + width u, row by row: a broadcast over the short axis is 15x slower
+        np.multiply(u[:, k], width, out=rows[k])
+        rows[k] += low
     rows.flags.writeable = False
     return rows
+
+
+def block_uniforms(seed: int, block: int, out: np.ndarray) -> np.ndarray:
+    """Fill ``out`` (n, 3), C order, with the uniform draws of block ``block``'s first ``n``
+    samples: row ``j`` takes draws ``3j .. 3j+2`` whatever the block's length. A sample of the
+    box is ``lows + widths * out[j]`` (:func:`block_samples`).
+
+    Examples
+    --------
+    >>> u = block_uniforms(1, 0, np.empty((10, 3)))
+    >>> a = block_samples(DesignSpace(), seed=1, block=0, samples=10)
+    >>> bool(np.array_equal(a[0], 1.0 + 9.0 * u[:, 0]))
+    True
+    """
+    rng = np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(int(block),)))
+    rng.random(out=out)
+    return out
 
 
 def split_blocks(samples: int, shards: int) -> list[tuple[int, int]]:

@@ -16,6 +16,145 @@ from ..matching import POLE_TYPES, _factor_counts
 
 __all__ = ["kernel_source"]
 
+#: The per-block reduction after the stability kernel, the same for every order: the stable
+#: count, positions and gain sums of each Kp candidate. A chunk's sums are numpy's own
+#: ``0.0 + pairwise_sum`` (``numpy/_core/src/umath/loops_utils.h.src``: eight accumulators up
+#: to 128 terms, halves at multiples of 8 above) of the stable gains in sample order, as the
+#: numpy path's ``Kp[idx].sum()`` gives them, and a block's sums add its chunks' in order from
+#: 0.0, so the bits are the numpy path's (tests/core/tuning/test_compiled.py).
+_REDUCE = """
+
+@_jit
+def _leaf(a, lo, n):
+    if n < 8:
+        res = 0.0
+        for i in range(lo, lo + n):
+            res += a[i]
+        return res
+    r0 = a[lo]
+    r1 = a[lo + 1]
+    r2 = a[lo + 2]
+    r3 = a[lo + 3]
+    r4 = a[lo + 4]
+    r5 = a[lo + 5]
+    r6 = a[lo + 6]
+    r7 = a[lo + 7]
+    i = lo + 8
+    end = lo + n - n % 8
+    while i < end:
+        r0 += a[i]
+        r1 += a[i + 1]
+        r2 += a[i + 2]
+        r3 += a[i + 3]
+        r4 += a[i + 4]
+        r5 += a[i + 5]
+        r6 += a[i + 6]
+        r7 += a[i + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < lo + n:
+        res += a[i]
+        i += 1
+    return res
+
+
+@_jit
+def _pairwise(a, lo, n):
+    # numpy's recursion (halves at a multiple of 8 down to 128 terms, left + right) on an
+    # explicit stack: numba's disk cache cannot load recursive code
+    if n <= 128:
+        return _leaf(a, lo, n)
+    at = np.empty(64, np.int64)
+    size = np.empty(64, np.int64)
+    left = np.empty(64)
+    state = np.empty(64, np.int64)
+    top = 0
+    at[0] = lo
+    size[0] = n
+    state[0] = 0
+    v = 0.0
+    have = False
+    while True:
+        if have:
+            if top < 0:
+                return v
+            if state[top] == 1:
+                left[top] = v
+                state[top] = 2
+                half = size[top] // 2
+                half -= half % 8
+                at[top + 1] = at[top] + half
+                size[top + 1] = size[top] - half
+                state[top + 1] = 0
+                top += 1
+                have = False
+            else:
+                v = left[top] + v
+                top -= 1
+            continue
+        if size[top] <= 128:
+            v = _leaf(a, at[top], size[top])
+            top -= 1
+            have = True
+        else:
+            state[top] = 1
+            half = size[top] // 2
+            half -= half % 8
+            at[top + 1] = at[top]
+            size[top + 1] = half
+            state[top + 1] = 0
+            top += 1
+
+
+@_jit
+def scale_block(u, lows, widths, X):
+    # low + width u, as sampling._drawn scales the draws (one product, one sum per value)
+    for k in range(3):
+        low = lows[k]
+        width = widths[k]
+        for s in range(u.shape[0]):
+            X[k, s] = low + width * u[s, k]
+
+
+@_jit
+def reduce_block(S, chunk, stable, words, Kp, Ki, Kd, counts, sums, pos, gather, packed):
+    # ``words``: ``stable`` read 8 samples at a time (little-endian, the first in the low byte);
+    # most words of a block are all unstable, and skipping them is most of the speed
+    spread = np.uint64(0x8040201008040201)  # 8 bytes of 0/1 -> numpy.packbits' byte in the top
+    top = np.uint64(56)
+    last = (S + 7) // 8 - 1
+    keep = (np.uint64(1) << np.uint64(8 * (S - 8 * last))) - np.uint64(1)
+    for c in range(counts.size):
+        total = 0
+        s0 = 0.0
+        s1 = 0.0
+        s2 = 0.0
+        for lo in range(0, S, chunk):
+            k = 0
+            for j in range(lo // 8, (min(lo + chunk, S) + 7) // 8):
+                w = words[c, j]
+                if j == last and S - 8 * last < 8:
+                    w &= keep  # the buffer beyond the block
+                packed[c, j] = (w * spread) >> top
+                if w:
+                    for b in range(8):
+                        if (w >> np.uint64(8 * b)) & np.uint64(1):
+                            s = 8 * j + b
+                            gather[0, k] = Kp[c, s]
+                            gather[1, k] = Ki[s]
+                            gather[2, k] = Kd[s]
+                            pos[c, total + k] = s
+                            k += 1
+            s0 = s0 + (0.0 + _pairwise(gather[0], 0, k))
+            s1 = s1 + (0.0 + _pairwise(gather[1], 0, k))
+            s2 = s2 + (0.0 + _pairwise(gather[2], 0, k))
+            total += k
+        counts[c] = total
+        sums[c, 0] = s0
+        sums[c, 1] = s1
+        sums[c, 2] = s2
+"""
+
 
 class _Emitter:
     def __init__(self) -> None:
@@ -134,4 +273,4 @@ def kernel_source(order: int, check_order: int) -> str:
                     " & (abs(kp) < _INF)"
                 )
             body += e.lines
-    return "\n".join(head + body) + "\n"
+    return "\n".join(head + body) + "\n" + _REDUCE

@@ -8,8 +8,8 @@ adds its
 terms from ``0.0`` in the same order, and the Routh recurrence is
 :func:`pidpole_core.analysis.stability._routh_columns` element by element. So the gains are the
 same bits and the stable masks the same booleans; ``tests/core/tuning/test_compiled.py`` checks
-it against the numpy path over random plants, boxes, seeds and orders. Sums of the stable gains
-are left to numpy (its pairwise summation defines them).
+it against the numpy path over random plants, boxes, seeds and orders. The sums of the stable
+gains are numpy's pairwise summation, replayed in compiled code (:class:`BlockStage`).
 
 Compiled on first use and cached on disk (``cache=True``): the first process after an
 installation pays the compilation (a few seconds), later ones load it. The kernel releases the
@@ -24,15 +24,19 @@ import importlib.util
 import os
 import sys
 import tempfile
+import threading
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from ..._types import FloatArray
+from ..sampling import block_uniforms
 from .codegen import kernel_source
 
 __all__ = [
+    "BlockStage",
     "available",
     "block_gains",
     "block_stability",
@@ -174,6 +178,103 @@ def block_stability(
     )
 
 
+class BlockStage:
+    """The compiled stage of one shard: per block, the uniform draws, then per pole type the
+    stability kernel on them (scaled to the box inside it) and the per-block reduction
+    (:data:`~pidpole_core.tuning.pipeline.codegen._REDUCE`: counts, gain sums, positions,
+    packed masks), all into buffers each thread keeps: a block allocates nothing (fresh pages
+    cost as much as the arithmetic) and Python touches only the small results.
+
+    ``loop`` and ``check`` are monic; ``lows`` and ``widths`` the box; ``kp_from`` the Kp
+    candidates; ``chunk`` the samples whose stable gains are summed together (the numpy
+    path's chunk).
+    """
+
+    def __init__(
+        self,
+        loop: Any,
+        check: Any,
+        order: int,
+        check_order: int,
+        lows: FloatArray,
+        widths: FloatArray,
+        kp_from: tuple[str, ...],
+        chunk: int,
+    ) -> None:
+        self._module = _module(order, check_order)
+        self._loop, self._check = _stack(loop), _stack(check)
+        self._lead, self._lsq = float(loop.leading), _lsq_scale(loop)
+        self._lows = np.ascontiguousarray(lows, dtype=float)
+        self._widths = np.ascontiguousarray(widths, dtype=float)
+        self._codes = _codes(kp_from)
+        self._rows = loop.degree - 1
+        self._chunk = int(chunk)
+        if self._chunk % 8:
+            raise ValueError(f"chunk must be a multiple of 8, got {chunk}")
+        self._local = threading.local()
+
+    def _buffers(self, n: int) -> _Buffers:
+        held: _Buffers | None = getattr(self._local, "buffers", None)
+        if held is None or held.draws.shape[0] < n:  # the first block is the largest
+            c = self._codes.size
+            held = _Buffers(
+                draws=np.empty((n, 3)),
+                specs=np.empty((3, n)),
+                stable=np.empty((c, -(-n // 8) * 8), dtype=bool),  # whole 8-byte words
+                Kp=np.empty((c, n)),
+                Ki=np.empty(n),
+                Kd=np.empty(n),
+                residuals=np.empty((self._rows, n)),
+                positions=np.empty((c, n), dtype=np.int64),
+                gather=np.empty((3, min(self._chunk, n))),
+            )
+            self._local.buffers = held
+        return held
+
+    def draw(self, seed: int, block: int, n: int) -> FloatArray:
+        """The ``n`` samples of ``block`` (3, n) in this thread's buffer, as
+        :func:`~pidpole_core.tuning.sampling.block_samples` draws them."""
+        held = self._buffers(n)
+        u, specs = held.draws[:n], held.specs[:, :n]
+        self._module.scale_block(block_uniforms(seed, block, u), self._lows, self._widths, specs)
+        return specs
+
+    def run(
+        self, pole_type: str, specs: FloatArray
+    ) -> tuple[np.ndarray, FloatArray, np.ndarray, np.ndarray]:
+        """``(counts, sums, packed, positions)`` of the samples ``specs`` (:meth:`draw`) per Kp
+        candidate ``c``: ``sums[c]`` (``Kp, Ki, Kd``), ``packed[c]`` (numpy.packbits of the
+        stable mask), and the first ``counts[c]`` of ``positions[c]``, a view of this thread's
+        buffer (valid until its next call; the others are the caller's)."""
+        n = specs.shape[1]
+        b = self._buffers(n)
+        getattr(self._module, f"stability_{pole_type}")(
+            specs, self._loop, self._check, self._lead, self._codes, self._lsq, b.stable, b.Kp,
+            b.Ki, b.Kd, b.residuals,
+        )  # fmt: skip
+        c = self._codes.size
+        counts, sums = np.empty(c, dtype=np.int64), np.empty((c, 3))
+        packed = np.empty((c, (n + 7) // 8), dtype=np.uint8)
+        self._module.reduce_block(n, self._chunk, b.stable, b.stable.view(np.uint64), b.Kp, b.Ki,
+                                  b.Kd, counts, sums, b.positions, b.gather, packed)  # fmt: skip
+        return counts, sums, packed, b.positions
+
+
+@dataclass(frozen=True)
+class _Buffers:
+    """A thread's working arrays for blocks of up to ``len(draws)`` samples."""
+
+    draws: FloatArray
+    specs: FloatArray
+    stable: np.ndarray
+    Kp: FloatArray
+    Ki: FloatArray
+    Kd: FloatArray
+    residuals: FloatArray
+    positions: np.ndarray
+    gather: FloatArray
+
+
 def warm_up(order: int = 3) -> None:
     """Load (or compile) the kernels of design and stability order ``order``, the modality
     check's k-means and the identification's now, so that the first shard, reduction or fit
@@ -192,6 +293,8 @@ def warm_up(order: int = 3) -> None:
     lead = float(loop.leading)
     monic = type(loop)(loop.order, loop.A / lead, loop.Bp / lead, loop.Bi / lead, loop.Bd / lead)
     specs = np.ones((3, 1))
+    stage = BlockStage(monic, monic, order, order, np.zeros(3), np.ones(3), ("s1",), 8)
     for pt in POLE_TYPES:
         block_stability(monic, monic, order, order, pt, specs, ("s1",))
         block_gains(monic, order, pt, specs, ("s1",))
+        stage.run(pt, stage.draw(0, 0, 1))

@@ -4,7 +4,9 @@ Per block and chunk of samples: the desired polynomial of each pole type gives `
 ``Kd`` (shared by the pole type's Kp expressions) and the Kp candidates; the loop polynomial
 ``Delta = A + Kp Bp + Ki Bi + Kd Bd`` goes through a vectorised Routh test (or the exact-delay
 test). A shard keeps per design and block the stable count, the sums of the stable gains and
-the packed stable mask.
+the packed stable mask. With the compiled kernel and the Padé test (no robustness targets) a
+block runs in compiled code from its draws to those results
+(:class:`~pidpole_core.tuning.pipeline.compiled.BlockStage`), the same bits.
 """
 
 from __future__ import annotations
@@ -14,7 +16,6 @@ import threading
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
-from typing import Any
 
 import numpy as np
 
@@ -24,7 +25,7 @@ from ...analysis.loop import LoopPolynomial, loop_polynomial
 from ...analysis.stability import _routh_columns
 from ...exceptions import OptionError
 from ..matching import _apply_printed, _desired_columns, _solve_columns
-from ..sampling import block_samples
+from ..sampling import block_range, block_samples
 from ..targets import within_targets
 from . import compiled
 from .config import DesignConfig
@@ -145,11 +146,31 @@ def resolve_kernel(config: DesignConfig, kernel: str = "auto", blocks: int | Non
     return "numba"
 
 
+#: one block's result per design: the stable count, the gain sums, the packed stable mask and
+#: the stable positions when the block is sparse (kept for storage)
+_BlockResult = dict[DesignKey, tuple[int, FloatArray, ByteArray, IntArray | None]]
+
+
+def _compiled_block(config: DesignConfig, stage: compiled.BlockStage, block: int) -> _BlockResult:
+    """One block by the compiled stage: draws, stability and reduction in compiled code."""
+    start, stop = block_range(config.samples, block)
+    specs = stage.draw(config.seed, block, stop - start)
+    out: _BlockResult = {}
+    for pt in config.pole_types:
+        counts, sums, packed, pos = stage.run(pt, specs)
+        for c, kf in enumerate(config.kp_from):
+            n = int(counts[c])
+            sparse = 0 < n and _is_sparse(n, stop - start)
+            out[pt, kf] = (n, sums[c], packed[c], pos[c, :n].copy() if sparse else None)
+    return out
+
+
 def _sample_block(
     config: DesignConfig, loop: LoopPolynomial, check: LoopPolynomial, block: int, kernel: str
-) -> tuple[dict[DesignKey, BoolArray], dict[DesignKey, IntArray], dict[DesignKey, FloatArray]]:
-    """One block: every design's stable mask, stable positions and gain sums (the chunks'
-    sums added in chunk order)."""
+) -> _BlockResult:
+    """One block chunk by chunk (the numpy path, the exact-delay test, robustness targets):
+    every design's stable count, gain sums (the chunks' sums added in chunk order), packed
+    mask and sparse positions."""
     specs = block_samples(config.box, config.seed, block, config.samples)
     size = specs.shape[1]
     stable = {key: np.empty(size, dtype=bool) for key in config.designs}
@@ -159,7 +180,6 @@ def _sample_block(
     if kernel == "numba" and config.stability != "exact":
         # the compiled kernel takes the whole block at once; the sums stay per chunk
         order = config.stability_pade_order or config.pade_order
-        specs = np.ascontiguousarray(specs)
         whole = {
             pt: compiled.block_stability(
                 loop, check, config.pade_order, order, pt, specs, config.kp_from
@@ -180,10 +200,13 @@ def _sample_block(
             stable[key][lo : lo + _CHUNK] = mask
             at[key].append(idx + lo)
             sums[key] += chunk_sums
-    positions = {
-        key: np.concatenate(parts) if parts else np.zeros(0, np.int64) for key, parts in at.items()
-    }
-    return stable, positions, sums
+    out: _BlockResult = {}
+    for key in config.designs:
+        positions = np.concatenate(at[key])
+        n = len(positions)
+        sparse = 0 < n and _is_sparse(n, size)
+        out[key] = (n, sums[key], np.packbits(stable[key]), positions if sparse else None)
+    return out
 
 
 def sample_shard(
@@ -209,13 +232,22 @@ def sample_shard(
     loop = _monic(loop_polynomial(config.plant, config.pade_order))
     order = config.stability_pade_order or config.pade_order
     check = loop if order == config.pade_order else _monic(loop_polynomial(config.plant, order))
+    t0 = time.thread_time()
+    stage = None
+    if kernel == "numba" and config.stability != "exact" and not config.targets:
+        box = config.box
+        stage = compiled.BlockStage(loop, check, config.pade_order, order, box.lows, box.widths,
+                                    config.kp_from, _CHUNK)  # fmt: skip
     blocks = range(first_block, last_block)
-    cpu = [0.0]
+    cpu = [time.thread_time() - t0]  # loading the compiled code is part of the sampling
     lock = threading.Lock()
 
-    def one(block: int) -> tuple[Any, ...]:
+    def one(block: int) -> _BlockResult:
         t0 = time.thread_time()
-        out = _sample_block(config, loop, check, block, kernel)
+        if stage is not None:
+            out = _compiled_block(config, stage, block)
+        else:
+            out = _sample_block(config, loop, check, block, kernel)
         with lock:
             cpu[0] += time.thread_time() - t0
             if progress is not None:
@@ -232,11 +264,10 @@ def sample_shard(
     sums = {key: np.zeros((nb, 3)) for key in config.designs}
     masks: dict[DesignKey, list[ByteArray]] = {key: [] for key in config.designs}
     positions: dict[DesignKey, list[IntArray | None]] = {key: [] for key in config.designs}
-    for i, (stable, at, block_sums) in enumerate(results):
-        for key, mask in stable.items():
-            count = counts[key][i] = len(at[key])
-            sums[key][i] = block_sums[key]
-            masks[key].append(np.packbits(mask))
-            sparse = 0 < count and _is_sparse(int(count), mask.size)
-            positions[key].append(at[key] if sparse else None)
+    for i, result in enumerate(results):
+        for key, (count, block_sums, packed, at) in result.items():
+            counts[key][i] = count
+            sums[key][i] = block_sums
+            masks[key].append(packed)
+            positions[key].append(at)
     return ShardResult(first_block, last_block, counts, sums, masks, cpu[0], positions)

@@ -14,7 +14,7 @@ from pidpole_core.analysis.loop import loop_polynomial
 from pidpole_core.tuning.matching import kp_expressions
 from pidpole_core.tuning.pipeline import design_config, sample_shard, stable_points
 from pidpole_core.tuning.pipeline import kernel as kernel_module
-from pidpole_core.tuning.pipeline.compiled import block_gains, cache_dir
+from pidpole_core.tuning.pipeline.compiled import _module, block_gains, cache_dir
 from pidpole_core.tuning.pipeline.kernel import _design_gains, _monic, resolve_kernel
 from pidpole_core.tuning.sampling import BLOCK_SIZE, DesignSpace, block_samples, n_blocks
 
@@ -24,6 +24,11 @@ def same_shards(a, b, designs) -> None:
         assert np.array_equal(a.block_counts[key], b.block_counts[key]), key
         assert np.array_equal(a.block_sums[key], b.block_sums[key]), key  # bits: no tolerance
         assert all(np.array_equal(x, y) for x, y in zip(a.masks[key], b.masks[key], strict=True))
+        for x, y in zip(a.positions[key], b.positions[key], strict=True):  # kept when sparse
+            assert (x is None) == (y is None), key
+            assert x is None or np.array_equal(x, y), key
+        for packed, count in zip(a.masks[key], a.block_counts[key], strict=True):
+            assert int(np.unpackbits(packed).sum()) == count, key  # padding bits are zeros
 
 
 plants = st.builds(
@@ -87,6 +92,40 @@ def test_the_bench_designs_and_their_points_are_identical_with_either_kernel(mon
 def test_the_exact_delay_test_is_identical_with_compiled_gains():
     cfg = design_config(test_bench()["G5"], BLOCK_SIZE // 4, 2, preset="published",
                         stability="exact")  # fmt: skip
+    same_shards(sample_shard(cfg, 0, 1, kernel="numpy"), sample_shard(cfg, 0, 1, kernel="numba"),
+                cfg.designs)  # fmt: skip
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    n=st.integers(0, 3 * 16384 + 300),
+    scale=st.integers(0, 8),
+    seed=st.integers(0, 2**32 - 1),
+)
+def test_the_compiled_sums_are_numpys_pairwise_sums(n, scale, seed):
+    # the reference is numpy's own sum (what the numpy path calls), at every length around
+    # its 8-term unrolling and 128-term blocks; terms of mixed signs and magnitudes
+    rng = np.random.default_rng(seed)
+    a = rng.standard_normal(n) * 10.0 ** rng.integers(-scale - 3, scale + 3, n)
+    mod = _module(3, 3)
+    assert 0.0 + mod._pairwise(a, 0, n) == a.sum()
+    if n > 10:
+        assert 0.0 + mod._pairwise(a, 5, n - 10) == a[5 : n - 5].sum()
+
+
+def test_the_compiled_stage_is_the_chunked_path_on_a_partial_and_sparse_block():
+    # a last block of 8k + 3 samples (padding bits, the words beyond it in a reused buffer
+    # from a larger block) and a plant where most designs keep < 1/16 of the samples (sparse
+    # positions): the compiled stage equals the numpy path; then the chunked compiled path
+    # (robustness targets keep it) equals the numpy path with the same targets
+    for samples in (2 * BLOCK_SIZE + 8 * 1001 + 3, 7):
+        cfg = design_config(test_bench()["G9"], samples, 3, preset="published")
+        same_shards(sample_shard(cfg, 0, n_blocks(samples), kernel="numpy"),
+                    sample_shard(cfg, 0, n_blocks(samples), kernel="numba"), cfg.designs)  # fmt: skip
+        if samples > BLOCK_SIZE:
+            kept = sample_shard(cfg, 0, 1).positions.values()
+            assert any(p is not None for ps in kept for p in ps)
+    cfg = design_config(test_bench()["G5"], 5000, 3, preset="published", max_ms=2.0)
     same_shards(sample_shard(cfg, 0, 1, kernel="numpy"), sample_shard(cfg, 0, 1, kernel="numba"),
                 cfg.designs)  # fmt: skip
 
