@@ -40,7 +40,10 @@ async def get_session(settings: SettingsDep) -> AsyncIterator[Session]:
     try:
         yield session
     finally:
-        await run_in_threadpool(session.close)
+        if session.in_transaction():  # holds a connection: its return is I/O
+            await run_in_threadpool(session.close)
+        else:  # committed or never used: nothing to return, no thread hop
+            session.close()
 
 
 async def get_owner(

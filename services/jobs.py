@@ -6,7 +6,9 @@ The steps that compute are in :mod:`pidpole.services.steps`; how shard data is s
 
 from __future__ import annotations
 
-from sqlalchemy import insert, update
+from typing import cast
+
+from sqlalchemy import Table, insert, update
 from sqlalchemy.orm import Session
 
 from pidpole_core.exceptions import OptionError
@@ -67,6 +69,7 @@ def create_job(
         status="queued",
         request=job_in.model_dump(mode="json"),
         config=cfg.to_record() | ({"notes": notes} if notes else {}),
+        samples=job_in.samples,
         n_shards=len(plan),
         shards_done=0,
         created_at=utcnow(),
@@ -74,17 +77,24 @@ def create_job(
         study_id=None if study is None else study[0],
         study_plant=None if study is None else study[1],
     )
-    columns = ("id", "owner", "status", "request", "config", "n_shards", "shards_done",
-               "created_at", "recoveries", "study_id", "study_plant")  # fmt: skip
-    session.execute(insert(Job).values({c: getattr(job, c) for c in columns}))
+    columns = ("id", "owner", "status", "request", "config", "samples", "n_shards",
+               "shards_done", "created_at", "recoveries", "study_id", "study_plant")  # fmt: skip
+    # by the connection, with statements built once: the ORM's bulk path and a statement
+    # built per call were most of a submission's time
+    connection = session.connection()
+    connection.execute(_JOB_INSERT, {c: getattr(job, c) for c in columns})
     rows = [
         {"job_id": job.id, "index": i, "first_block": a, "last_block": b, "status": "queued",
          "attempts": 0}
         for i, (a, b) in enumerate(plan)
     ]  # fmt: skip
-    session.execute(insert(Shard), rows)
+    connection.execute(_SHARD_INSERT, rows)
     job.shards = [Shard(**r) for r in rows]
     return job
+
+
+_JOB_INSERT = insert(cast(Table, Job.__table__))
+_SHARD_INSERT = insert(cast(Table, Shard.__table__))
 
 
 def start_job(s: Session, job: Job) -> None:

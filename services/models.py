@@ -10,9 +10,11 @@ from typing import TYPE_CHECKING, Any, cast
 
 from sqlalchemy import (
     JSON,
+    BigInteger,
     DateTime,
     Float,
     ForeignKey,
+    Index,
     Integer,
     LargeBinary,
     String,
@@ -96,6 +98,8 @@ class Job(Base):
     status: Mapped[str] = mapped_column(String(16), index=True, default="queued")
     request: Mapped[dict] = mapped_column(JSON)  # the validated request, as submitted
     config: Mapped[dict] = mapped_column(JSON)  # everything that determines the result
+    # the request's samples, for the admission (an index search, not a JSON read per job)
+    samples: Mapped[int | None] = mapped_column(BigInteger, nullable=True)
     n_shards: Mapped[int] = mapped_column(Integer)
     shards_done: Mapped[int] = mapped_column(Integer, default=0)
     error: Mapped[str | None] = mapped_column(Text, nullable=True)
@@ -115,6 +119,8 @@ class Job(Base):
     # its last progress, and how many units of work were re-dispatched in all
     stalled_since: Mapped[datetime | None] = mapped_column(UTCDateTime(), nullable=True)
     recoveries: Mapped[int] = mapped_column(Integer, default=0, server_default="0")
+
+    __table_args__ = (Index("ix_jobs_admission", "owner", "status", "study_id", "samples"),)
 
     shards: Mapped[list[Shard]] = relationship(
         back_populates="job", order_by="Shard.index", cascade="all, delete-orphan"

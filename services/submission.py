@@ -52,9 +52,9 @@ def _admission_statements(
     """The two statements of an admission, built once (a submission spent more of its time
     building SQL than running it): the upsert that takes the key's lock (a row lock on
     PostgreSQL, the write lock on SQLite) and the query of the key's active count and the
-    samples it has to go, summed by the database (JSON extraction on SQLite and PostgreSQL
-    alike: a key's queued jobs are never loaded), a run's budget (a certification's nominal
-    design, a fleet's loops x samples) with them."""
+    samples it has to go, summed by the database from the index ``ix_jobs_admission`` (a
+    key's queued jobs are never loaded), a run's budget (a certification's nominal design, a
+    fleet's loops x samples; runs are few) from its JSON with them."""
     from sqlalchemy.dialects import postgresql, sqlite
 
     dialect_insert = postgresql.insert if dialect == "postgresql" else sqlite.insert
@@ -71,7 +71,7 @@ def _admission_statements(
         where.append(Job.study_id.is_(None))  # a study's jobs count as the study
     active = select(func.count()).select_from(model).where(*where).scalar_subquery()
     jobs = (
-        select(func.coalesce(func.sum(Job.request["samples"].as_integer()), 0))
+        select(func.coalesce(func.sum(Job.samples), 0))
         .where(mine(Job), Job.status.in_(ACTIVE))
         .scalar_subquery()
     )
@@ -97,8 +97,9 @@ def _admit(
     database's write lock on SQLite)."""
     key, now = owner or "", utcnow()
     lock, counts = _admission_statements(session.get_bind().dialect.name, model, owner is None)
-    session.execute(lock, {"owner": key, "now": now})
-    active, jobs_running, runs_running = session.execute(counts, {"owner": owner}).one()
+    connection = session.connection()  # Core statements: the ORM's execution path is slower
+    connection.execute(lock, {"owner": key, "now": now})
+    active, jobs_running, runs_running = connection.execute(counts, {"owner": owner}).one()
     noun = {Study: "studies", Run: "runs"}.get(model, "jobs")
     if active >= settings.max_active_jobs_per_key:
         raise TooManyActive(

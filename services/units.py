@@ -12,18 +12,19 @@ that is neither queued nor running.
 
 from __future__ import annotations
 
+import functools
 import logging
 import threading
 import uuid
 from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 from sqlalchemy import select, update
 from sqlalchemy.orm import Session
 
-from .db import insert_for, session_scope
+from .db import session_scope
 from .models import Task, utcnow
 
 log = logging.getLogger(__name__)
@@ -100,15 +101,22 @@ def add_dispatch_rows(s: Session, ids: Mapping[Unit, str]) -> None:
         }
         for u, tid in ids.items()
     ]
-    insert = insert_for(s)
-    stmt = insert(Task)
-    # a unit dispatched again keeps its heartbeat: a running copy stays visible. One statement
-    # executed for all rows (its compiled form cached), not a VALUES list built per call
-    upsert = stmt.on_conflict_do_update(
+    # one statement executed for all rows by the connection (no ORM bulk bookkeeping)
+    s.connection().execute(_task_upsert(s.get_bind().dialect.name), rows)
+
+
+@functools.cache
+def _task_upsert(dialect: str) -> Any:
+    """The tasks' upsert, built once per dialect (building it, ``excluded`` above all, cost
+    more than running it): a unit dispatched again keeps its heartbeat, so a running copy
+    stays visible."""
+    from sqlalchemy.dialects import postgresql, sqlite
+
+    stmt = (postgresql.insert if dialect == "postgresql" else sqlite.insert)(Task)
+    return stmt.on_conflict_do_update(
         index_elements=[Task.key],
         set_={"task_id": stmt.excluded.task_id, "dispatched_at": stmt.excluded.dispatched_at},
     )
-    s.execute(upsert, rows)
 
 
 def task_rows(s: Session, keys: Sequence[str]) -> dict[str, Task]:

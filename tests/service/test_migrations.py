@@ -163,3 +163,63 @@ def test_revision_0003_keeps_finished_jobs_and_recomputes_unfinished_ones(tmp_pa
         (sh,) = s.query(Shard).filter_by(job_id=unfinished.id).all()
         assert sh.status == "queued" and sh.masks is None
         assert done.status == "succeeded" and done.plan is None
+
+
+def _jobs_at_0006(url: str) -> dict[str, int]:
+    """Two jobs stored at revision 0006 (no samples column): their ids and requested samples."""
+    import json
+    import uuid
+
+    from sqlalchemy import text
+
+    upgrade(url, "0006")
+    engine = create_engine(normalise_url(url))
+    want = {uuid.uuid4().hex: 200_000, uuid.uuid4().hex: 3 * 10**9}  # above 2**31 too
+    with engine.begin() as conn:
+        for jid, samples in want.items():
+            conn.execute(
+                text(
+                    "INSERT INTO jobs (id, status, request, config, n_shards, shards_done, "
+                    "created_at, recoveries) VALUES (:id, 'queued', :request, '{}', 1, 0, "
+                    "'2026-12-01', 0)"
+                ),
+                {"id": jid, "request": json.dumps({"samples": samples, "seed": 1})},
+            )
+    engine.dispose()
+    return want
+
+
+def _samples_column(url: str) -> dict[str, int]:
+    from sqlalchemy import text
+
+    engine = create_engine(normalise_url(url))
+    with engine.connect() as conn:
+        rows: dict[str, int] = dict(conn.execute(text("SELECT id, samples FROM jobs")).all())
+    engine.dispose()
+    return rows
+
+
+def test_revision_0007_fills_the_samples_of_earlier_jobs_on_sqlite(tmp_path):
+    url = f"sqlite:///{tmp_path / 'old.db'}"
+    want = _jobs_at_0006(url)
+    upgrade(url)
+    assert _samples_column(url) == want  # read back from each job's request
+
+
+def test_revision_0007_fills_the_samples_of_earlier_jobs_on_postgresql(pg_url):
+    from alembic import command
+    from sqlalchemy import bindparam, text
+
+    command.downgrade(alembic_config(pg_url), "base")  # the session's database, from empty
+    want: dict[str, int] = {}
+    try:
+        want = _jobs_at_0006(pg_url)
+        upgrade(pg_url)
+        assert _samples_column(pg_url) == want
+    finally:  # at the newest revision again, without these rows
+        upgrade(pg_url)
+        engine = create_engine(normalise_url(pg_url))
+        with engine.begin() as conn:
+            delete = text("DELETE FROM jobs WHERE id IN :ids")
+            conn.execute(delete.bindparams(bindparam("ids", expanding=True)), {"ids": list(want)})
+        engine.dispose()

@@ -120,8 +120,9 @@ def test_the_compiled_stage_is_the_chunked_path_on_a_partial_and_sparse_block():
     # (robustness targets keep it) equals the numpy path with the same targets
     for samples in (2 * BLOCK_SIZE + 8 * 1001 + 3, 7):
         cfg = design_config(test_bench()["G9"], samples, 3, preset="published")
-        same_shards(sample_shard(cfg, 0, n_blocks(samples), kernel="numpy"),
-                    sample_shard(cfg, 0, n_blocks(samples), kernel="numba"), cfg.designs)  # fmt: skip
+        blocks = n_blocks(samples)
+        numpy_path = sample_shard(cfg, 0, blocks, kernel="numpy")
+        same_shards(numpy_path, sample_shard(cfg, 0, blocks, kernel="numba"), cfg.designs)
         if samples > BLOCK_SIZE:
             kept = sample_shard(cfg, 0, 1).positions.values()
             assert any(p is not None for ps in kept for p in ps)
