@@ -117,42 +117,46 @@ def scale_block(u, lows, widths, X):
 
 
 @_jit
-def reduce_block(S, chunk, stable, words, Kp, Ki, Kd, counts, sums, pos, gather, packed):
-    # ``words``: ``stable`` read 8 samples at a time (little-endian, the first in the low byte);
-    # most words of a block are all unstable, and skipping them is most of the speed
+def _gather(n, lo, words, Kp, Ki, Kd, k, counts, pos, gather, packed):
+    # one sub-block of n samples at lo (a multiple of 8): ``words`` reads its stable flags 8
+    # at a time (little-endian: the first sample in the low byte), most words are all
+    # unstable; the stable gains are appended to their candidate's chunk in ``gather``
     spread = np.uint64(0x8040201008040201)  # 8 bytes of 0/1 -> numpy.packbits' byte in the top
+    index = np.uint64(0x0001020304050607)  # times 2^(8 b): b in the top byte
     top = np.uint64(56)
-    last = (S + 7) // 8 - 1
-    keep = (np.uint64(1) << np.uint64(8 * (S - 8 * last))) - np.uint64(1)
-    for c in range(counts.size):
-        total = 0
-        s0 = 0.0
-        s1 = 0.0
-        s2 = 0.0
-        for lo in range(0, S, chunk):
-            k = 0
-            for j in range(lo // 8, (min(lo + chunk, S) + 7) // 8):
-                w = words[c, j]
-                if j == last and S - 8 * last < 8:
-                    w &= keep  # the buffer beyond the block
-                packed[c, j] = (w * spread) >> top
-                if w:
-                    for b in range(8):
-                        if (w >> np.uint64(8 * b)) & np.uint64(1):
-                            s = 8 * j + b
-                            gather[0, k] = Kp[c, s]
-                            gather[1, k] = Ki[s]
-                            gather[2, k] = Kd[s]
-                            pos[c, total + k] = s
-                            k += 1
-            s0 = s0 + (0.0 + _pairwise(gather[0], 0, k))
-            s1 = s1 + (0.0 + _pairwise(gather[1], 0, k))
-            s2 = s2 + (0.0 + _pairwise(gather[2], 0, k))
-            total += k
-        counts[c] = total
-        sums[c, 0] = s0
-        sums[c, 1] = s1
-        sums[c, 2] = s2
+    one = np.uint64(1)
+    last = (n + 7) // 8 - 1
+    keep = (one << np.uint64(8 * (n - 8 * last))) - one  # the bytes of the sub-block
+    for c in range(k.size):
+        kc = k[c]
+        base = counts[c]
+        for j in range(last + 1):
+            w = words[c, j]
+            if j == last and n - 8 * last < 8:
+                w &= keep
+            packed[c, lo // 8 + j] = (w * spread) >> top
+            while w:  # one pass per stable sample, lowest first
+                low = w & (~w + one)  # its byte, 2^(8 b)
+                s = 8 * j + int((low * index) >> top)
+                gather[c, 0, kc] = Kp[c, s]
+                gather[c, 1, kc] = Ki[s]
+                gather[c, 2, kc] = Kd[s]
+                pos[c, base + kc] = lo + s
+                kc += 1
+                w ^= low
+        k[c] = kc
+
+
+@_jit
+def _close_chunk(k, counts, sums, gather):
+    # a chunk's sums as the numpy path's Kp[idx].sum(), added to the block's from 0.0
+    for c in range(k.size):
+        kc = k[c]
+        sums[c, 0] = sums[c, 0] + (0.0 + _pairwise(gather[c, 0], 0, kc))
+        sums[c, 1] = sums[c, 1] + (0.0 + _pairwise(gather[c, 1], 0, kc))
+        sums[c, 2] = sums[c, 2] + (0.0 + _pairwise(gather[c, 2], 0, kc))
+        counts[c] += kc
+        k[c] = 0
 """
 
 
@@ -166,6 +170,33 @@ class _Emitter:
         name = f"v{self.count}"
         self.lines.append(f"{indent}{name} = {expr}")
         return name
+
+
+#: A block through the stage, per pole type: the stability kernel on sub-blocks of
+#: ``stable.shape[1]`` samples (a multiple of 8 dividing ``chunk``: the kernel's outputs stay
+#: in cache for the reduction that reads them back), then the reduction of each sub-block and
+#: the sums of each chunk.
+_STAGE = """
+
+@_jit
+def stage_{pt}(specs, loop, check, lead, kp_codes, lsq_scale, stable, words, Kp, Ki, Kd, R,
+               chunk, counts, sums, pos, gather, packed):
+    S = specs.shape[1]
+    sub = stable.shape[1]
+    k = np.zeros(kp_codes.size, np.int64)
+    for c in range(kp_codes.size):
+        counts[c] = 0
+        sums[c, 0] = 0.0
+        sums[c, 1] = 0.0
+        sums[c, 2] = 0.0
+    for lo in range(0, S, sub):
+        n = min(sub, S - lo)
+        stability_{pt}(specs, lo, n, loop, check, lead, kp_codes, lsq_scale, stable, Kp, Ki,
+                       Kd, R)
+        _gather(n, lo, words, Kp, Ki, Kd, k, counts, pos, gather, packed)
+        if (lo + n) % chunk == 0 or lo + n == S:
+            _close_chunk(k, counts, sums, gather)
+"""
 
 
 def _desired(e: _Emitter, pole_type: str, order: int, indent: str) -> list[str]:
@@ -231,13 +262,14 @@ def kernel_source(order: int, check_order: int) -> str:
     ind, ind2 = " " * 8, " " * 12
     for pt in POLE_TYPES:
         for kind in ("gains", "stability"):
-            args = "specs, loop, check, lead, kp_codes, lsq_scale, stable, Kp, Ki, Kd, R"
-            body += ["", "", "@_jit", f"def {kind}_{pt}({args}):", "    S = specs.shape[1]"]
+            # samples s0 .. s0 + S - 1 of specs, results at 0 .. S - 1
+            args = "specs, s0, S, loop, check, lead, kp_codes, lsq_scale, stable, Kp, Ki, Kd, R"
+            body += ["", "", "@_jit", f"def {kind}_{pt}({args}):"]
             for r, name in enumerate(("A", "Bp", "Bi", "Bd")):
                 body += [f"    {name}{k} = loop[{r}, {k}]" for k in range(n + 1)]
             e = _Emitter()
-            body += ["    for s in range(S):", f"{ind}m = specs[0, s]", f"{ind}zc = specs[1, s]",
-                     f"{ind}wc = specs[2, s]"]  # fmt: skip
+            body += ["    for s in range(S):", f"{ind}m = specs[0, s0 + s]",
+                     f"{ind}zc = specs[1, s0 + s]", f"{ind}wc = specs[2, s0 + s]"]  # fmt: skip
             d = _desired(e, pt, order, ind)
             ki = e.let(f"(lead * {d[0]} - A0) / Bi0", ind)
             kd = e.let(f"(lead * {d[n - 1]} - A{n - 1}) / Bd{n - 1}", ind)
@@ -273,4 +305,5 @@ def kernel_source(order: int, check_order: int) -> str:
                     " & (abs(kp) < _INF)"
                 )
             body += e.lines
+        body += _STAGE.format(pt=pt).splitlines()
     return "\n".join(head + body) + "\n" + _REDUCE

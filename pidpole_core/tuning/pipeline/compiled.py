@@ -148,8 +148,9 @@ def block_gains(
     Kp, Ki, Kd = np.empty((len(kp_from), n)), np.empty(n), np.empty(n)
     fn = getattr(_module(order, order), f"gains_{pole_type}")
     stacked = _stack(loop)
-    fn(np.ascontiguousarray(specs), stacked, stacked, float(loop.leading), _codes(kp_from),
-       _lsq_scale(loop), np.empty((0, 0), dtype=bool), Kp, Ki, Kd, _scratch(loop, n))  # fmt: skip
+    fn(np.ascontiguousarray(specs), 0, n, stacked, stacked, float(loop.leading),
+       _codes(kp_from), _lsq_scale(loop), np.empty((0, 0), dtype=bool), Kp, Ki, Kd,
+       _scratch(loop, n))  # fmt: skip
     return {k: Kp[c] for c, k in enumerate(kp_from)}, Ki, Kd
 
 
@@ -168,7 +169,7 @@ def block_stability(
     stable = np.empty((len(kp_from), n), dtype=bool)
     Kp, Ki, Kd = np.empty((len(kp_from), n)), np.empty(n), np.empty(n)
     fn = getattr(_module(order, check_order), f"stability_{pole_type}")
-    fn(np.ascontiguousarray(specs), _stack(loop), _stack(check), float(loop.leading),
+    fn(np.ascontiguousarray(specs), 0, n, _stack(loop), _stack(check), float(loop.leading),
        _codes(kp_from), _lsq_scale(loop), stable, Kp, Ki, Kd, _scratch(loop, n))  # fmt: skip
     return (
         {k: stable[c] for c, k in enumerate(kp_from)},
@@ -179,15 +180,17 @@ def block_stability(
 
 
 class BlockStage:
-    """The compiled stage of one shard: per block, the uniform draws, then per pole type the
-    stability kernel on them (scaled to the box inside it) and the per-block reduction
-    (:data:`~pidpole_core.tuning.pipeline.codegen._REDUCE`: counts, gain sums, positions,
-    packed masks), all into buffers each thread keeps: a block allocates nothing (fresh pages
-    cost as much as the arithmetic) and Python touches only the small results.
+    """The compiled stage of one shard, per block: the uniform draws scaled to the box, then
+    per pole type the generated ``stage_<pole type>``: the stability kernel on sub-blocks of
+    :data:`SUB_BLOCK` samples, each reduced while its results are in cache (stable counts,
+    positions, packed masks, numpy's pairwise sums of the stable gains per chunk; see
+    :mod:`~pidpole_core.tuning.pipeline.codegen`). Every array it works in is a buffer its
+    thread keeps (fresh pages cost as much as the arithmetic); Python touches the small
+    results only.
 
     ``loop`` and ``check`` are monic; ``lows`` and ``widths`` the box; ``kp_from`` the Kp
     candidates; ``chunk`` the samples whose stable gains are summed together (the numpy
-    path's chunk).
+    path's chunk, a multiple of :data:`SUB_BLOCK`).
     """
 
     def __init__(
@@ -209,24 +212,27 @@ class BlockStage:
         self._codes = _codes(kp_from)
         self._rows = loop.degree - 1
         self._chunk = int(chunk)
-        if self._chunk % 8:
-            raise ValueError(f"chunk must be a multiple of 8, got {chunk}")
+        self._sub = min(SUB_BLOCK, self._chunk)
+        if self._chunk % self._sub or self._sub % 8:
+            raise ValueError(f"chunk must be a multiple of {SUB_BLOCK} or of 8 below, got {chunk}")
         self._local = threading.local()
 
     def _buffers(self, n: int) -> _Buffers:
         held: _Buffers | None = getattr(self._local, "buffers", None)
         if held is None or held.draws.shape[0] < n:  # the first block is the largest
-            c = self._codes.size
+            c, sub = self._codes.size, self._sub
+            stable = np.empty((c, sub), dtype=bool)
             held = _Buffers(
                 draws=np.empty((n, 3)),
                 specs=np.empty((3, n)),
-                stable=np.empty((c, -(-n // 8) * 8), dtype=bool),  # whole 8-byte words
-                Kp=np.empty((c, n)),
-                Ki=np.empty(n),
-                Kd=np.empty(n),
-                residuals=np.empty((self._rows, n)),
+                stable=stable,
+                words=stable.view(np.uint64),
+                Kp=np.empty((c, sub)),
+                Ki=np.empty(sub),
+                Kd=np.empty(sub),
+                residuals=np.empty((self._rows, sub)),
                 positions=np.empty((c, n), dtype=np.int64),
-                gather=np.empty((3, min(self._chunk, n))),
+                gather=np.empty((c, 3, self._chunk)),
             )
             self._local.buffers = held
         return held
@@ -248,16 +254,20 @@ class BlockStage:
         buffer (valid until its next call; the others are the caller's)."""
         n = specs.shape[1]
         b = self._buffers(n)
-        getattr(self._module, f"stability_{pole_type}")(
-            specs, self._loop, self._check, self._lead, self._codes, self._lsq, b.stable, b.Kp,
-            b.Ki, b.Kd, b.residuals,
-        )  # fmt: skip
         c = self._codes.size
         counts, sums = np.empty(c, dtype=np.int64), np.empty((c, 3))
         packed = np.empty((c, (n + 7) // 8), dtype=np.uint8)
-        self._module.reduce_block(n, self._chunk, b.stable, b.stable.view(np.uint64), b.Kp, b.Ki,
-                                  b.Kd, counts, sums, b.positions, b.gather, packed)  # fmt: skip
+        getattr(self._module, f"stage_{pole_type}")(
+            specs, self._loop, self._check, self._lead, self._codes, self._lsq, b.stable, b.words,
+            b.Kp, b.Ki, b.Kd, b.residuals, self._chunk, counts, sums, b.positions, b.gather,
+            packed,
+        )  # fmt: skip
         return counts, sums, packed, b.positions
+
+
+#: samples the stage's stability kernel runs at once: its outputs (``Kp`` of every
+#: candidate, the residuals, the flags; ~150 kB) stay in cache for the reduction after it
+SUB_BLOCK = 4096
 
 
 @dataclass(frozen=True)
@@ -267,6 +277,7 @@ class _Buffers:
     draws: FloatArray
     specs: FloatArray
     stable: np.ndarray
+    words: np.ndarray
     Kp: FloatArray
     Ki: FloatArray
     Kd: FloatArray
