@@ -9,16 +9,22 @@ all).
 
 The body is read here, whole, before the application sees the request: a route's computation
 slot is taken only once the body has arrived, so a slow upload holds a connection, never a
-slot. (FastAPI's own ``max_body_size`` is one limit per application or a constant per route;
-the limit here depends on the route *and* the settings, e.g. ``/v1/identify`` takes step-test
-data up to ``PIDPOLE_MAX_IDENTIFY_BYTES``, ``/v1/fleets`` every loop's up to
-``PIDPOLE_MAX_FLEET_BYTES``.)"""
+slot. A CSV body (a log, a fleet's long log) is written to a temporary file as it arrives,
+not held in memory: the route finds its path as ``request.state.body_file``
+(:data:`BODY_FILE`) and hands that to the process that parses it; the file is removed when
+the answer has been sent. (FastAPI's own ``max_body_size`` is one limit per application or a
+constant per route; the limit here depends on the route *and* the settings, e.g.
+``/v1/identify`` takes step-test data up to ``PIDPOLE_MAX_IDENTIFY_BYTES``, ``/v1/fleets``
+every loop's up to ``PIDPOLE_MAX_FLEET_BYTES``.)"""
 
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import hmac
 import json
+import os
+import tempfile
 from collections.abc import Awaitable, Callable, MutableMapping
 from typing import Any
 
@@ -120,6 +126,35 @@ class RequestLimits:
                 await _answer(send, 413, too_large, {"Connection": "close"})
                 return
         rows = self.rows_for(path) if kind == "text/csv" else None
+        spool = None
+        if kind == "text/csv" and path.rstrip("/") in BODY_TYPES:
+            try:
+                spool = tempfile.NamedTemporaryFile(prefix="pidpole-body-", suffix=".csv",
+                                                    delete=False)  # fmt: skip
+            except OSError:
+                await _answer(send, 503, NO_ROOM, {"Retry-After": "30"})
+                return
+        try:
+            await self._read(scope, receive, send, path, limit, rows, spool)
+        finally:
+            if spool is not None:
+                spool.close()
+                with contextlib.suppress(OSError):
+                    os.unlink(spool.name)
+
+    async def _read(
+        self,
+        scope: Scope,
+        receive: Receive,
+        send: Send,
+        path: str,
+        limit: int,
+        rows: int | None,
+        spool: Any,
+    ) -> None:
+        """The body within its limits, then the application with it replayed (or, with
+        ``spool``, written there and its path in the request's state)."""
+        too_large = f"the body is larger than this service takes ({limit} bytes)"
         chunks, size, lines, last = [], 0, 0, b""
         loop = asyncio.get_running_loop()
         deadline = loop.time() + self.settings.body_deadline
@@ -152,15 +187,41 @@ class RequestLimits:
                 if lines > rows + 1:  # a header row besides the data
                     await _answer(send, 413, f"at most {rows} rows", {"Connection": "close"})
                     return
-            chunks.append(chunk)
+            if spool is None:
+                chunks.append(chunk)
+            else:
+                try:  # to the page cache: microseconds a chunk, on the event loop
+                    spool.write(chunk)
+                except OSError:
+                    await _answer(send, 503, NO_ROOM, {"Retry-After": "30"})
+                    return
             if not message.get("more_body", False):
                 break
+        if spool is not None:
+            try:
+                spool.flush()
+            except OSError:
+                await _answer(send, 503, NO_ROOM, {"Retry-After": "30"})
+                return
+            scope.setdefault("state", {})[BODY_FILE] = spool.name
         replay = [{"type": "http.request", "body": b"".join(chunks), "more_body": False}]
 
         async def replayed() -> Message:
             return replay.pop() if replay else await receive()
 
         await self.app(scope, replayed, send)
+
+
+#: the request state's name of a spooled CSV body's file (a route reads it from there)
+BODY_FILE = "body_file"
+NO_ROOM = "no room on this server for the body; try again later"
+
+
+async def body_source(request: Any) -> bytes | str:
+    """A CSV body as a route hands it on: the path of the file it was written to as it
+    arrived, or (no such file: a request without a body) its bytes."""
+    spooled = request.scope.get("state", {}).get(BODY_FILE)
+    return spooled if isinstance(spooled, str) else await request.body()
 
 
 #: the content types of request bodies: JSON, and a log as CSV where a route reads one

@@ -6,10 +6,15 @@ A real ``pidpole serve`` process (embedded mode, a throwaway SQLite file, the de
 computation slots and 2 s wait) is measured from this process. Phase 1: ``--few`` connections
 (2) keep evaluates in flight for ``--seconds``; phase 2: ``--many`` (100) do. Goodput is the
 evaluates answered 200 per 10 s; during phase 2 ``GET /v1/jobs/{id}`` and ``/healthz`` are
-polled one at a time. Last, a 199 000-row CSV log (4 MB, just under the row limit) to
-``/v1/identify`` while ``/healthz`` is polled. Printed: goodput of both phases and their ratio
-(issue 26's target: phase 2 at least 50 % of phase 1), the reads' median and p99 (target: p99
-under 100 ms), the 503 count, and /healthz during the large body.
+polled one at a time. Then a 199 000-row CSV log (4 MB, just under the row limit) to
+``/v1/identify`` while ``/healthz`` is polled. Last (``--fleet-loops``, 1000), a synthetic
+fleet's long CSV (``pidpole_core.fleet.synthetic``, 300 samples a loop: ~18 MB) to
+``/v1/fleets`` while ``/healthz`` is polled: once on a server in Celery mode with no worker
+(the upload, the parse in the fit pool, the submission of its pieces), then on the embedded
+server for ``--seconds`` of the fleet's tuning in the API's own process. Printed: goodput of
+both phases and their ratio (issue 26's target: phase 2 at least 50 % of phase 1), the reads'
+median and p99 (target: p99 under 100 ms), the 503 count, and /healthz during the large
+bodies and the fleet's run (target: within 100 ms).
 """
 
 from __future__ import annotations
@@ -85,6 +90,74 @@ def _burst(base: str, clients: int, seconds: float, poll: list[str]) -> dict[str
     }
 
 
+def _polled(base: str, work: Any, seconds: float | None = None) -> dict[str, Any]:
+    """``/healthz`` every 10 ms while ``work()`` runs in a thread (then ``seconds`` more)."""
+    health: list[float] = []
+    done = threading.Event()
+    answered: list[Any] = []
+
+    def run() -> None:
+        try:
+            answered.append(work())
+        finally:
+            done.set()
+
+    sender = threading.Thread(target=run, daemon=True)
+    sender.start()
+    t0 = time.perf_counter()
+    with httpx.Client(base_url=base, timeout=30) as h:
+        while not done.is_set() or (seconds and time.perf_counter() - t0 < seconds):
+            s = time.perf_counter()
+            h.get("/healthz").raise_for_status()
+            health.append(time.perf_counter() - s)
+            time.sleep(0.01)
+    sender.join(600)
+    return {
+        "median_ms": 1e3 * statistics.median(health) if health else None,
+        "p99_ms": 1e3 * percentile(health, 0.99) if health else None,
+        "max_ms": 1e3 * max(health) if health else None,
+        "n": len(health),
+        "status": answered[0] if answered else None,
+        "seconds": time.perf_counter() - t0,
+    }
+
+
+def _fleet(loops: int, seconds: float, extra: dict[str, Any]) -> dict[str, Any]:
+    """/healthz while a fleet's CSV is posted (Celery mode, no worker), then while it runs
+    (embedded mode, ``seconds`` of its tuning)."""
+    import tempfile
+    import uuid
+
+    import redis
+
+    from pidpole_core.fleet.synthetic import synthetic_fleet, write_long
+
+    path = Path(tempfile.mkdtemp(prefix="pidpole-burst-fleet-")) / "fleet.csv"
+    write_long(path, [d for d, _ in synthetic_fleet(loops, seed=7)], interleave=True)
+    body = path.read_bytes()
+
+    def post(base: str) -> Any:
+        r = httpx.post(f"{base}/v1/fleets", params={"loop": "loop", "samples": 2000},
+                       content=body, headers={"Content-Type": "text/csv"}, timeout=600)  # fmt: skip
+        return r.status_code
+
+    out: dict[str, Any] = {"loops": loops, "megabytes": len(body) / 1e6}
+    prefix, db = f"bench-burst-{uuid.uuid4().hex[:8]}-", 11
+    try:
+        with pidpole_server("pidpole-bench-", f"redis://127.0.0.1:6379/{db}",
+                            queue_prefix=prefix, **extra) as base:  # fmt: skip
+            out["post_celery"] = _polled(base, lambda: post(base))
+    finally:
+        r = redis.Redis(db=db)
+        for pattern in (f"{prefix}*", f"_kombu.binding*.{prefix}*"):
+            for key in r.scan_iter(pattern):
+                r.delete(key)
+        r.close()
+    with pidpole_server("pidpole-bench-", **extra) as base:
+        out["post_and_run_embedded"] = _polled(base, lambda: post(base), seconds)
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--few", type=int, default=2, help="connections of phase 1 (2)")
@@ -94,7 +167,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--fit-processes", type=int, help="the server's PIDPOLE_FIT_PROCESSES (its default: 1)"
     )
-    ap.add_argument("--large-only", action="store_true", help="only the large log's part")
+    ap.add_argument("--large-only", action="store_true", help="only the large bodies' parts")
+    ap.add_argument("--fleet-loops", type=int, default=1000, help="loops of the fleet (1000)")
     args = ap.parse_args(argv)
 
     extra = {} if args.fit_processes is None else {"fit_processes": args.fit_processes}
@@ -113,38 +187,21 @@ def main(argv: list[str] | None = None) -> int:
             for k in range(199_000)
         )
         big = ("t,u,y\n" + rows).encode()
-        health: list[float] = []
-        done = threading.Event()
 
-        answered: list[int] = []
-
-        def post_big() -> None:
+        def post_big() -> Any:
             r = httpx.post(f"{base}/v1/identify", content=big,
                            headers={"Content-Type": "text/csv"}, timeout=120)  # fmt: skip
-            answered.append(r.status_code)
-            done.set()
+            return r.status_code
 
-        sender = threading.Thread(target=post_big, daemon=True)
-        sender.start()
-        with httpx.Client(base_url=base, timeout=30) as h:
-            while not done.is_set():
-                s = time.perf_counter()
-                h.get("/healthz").raise_for_status()
-                health.append(time.perf_counter() - s)
-                time.sleep(0.01)
-        sender.join(120)
+        large = _polled(base, post_big)
+    fleet = _fleet(args.fleet_loops, args.seconds, extra) if args.fleet_loops else None
 
     report: dict[str, Any] = {
         "few": {"clients": args.few, **few},
         "many": {"clients": args.many, **many},
         "goodput_many_over_few": many["goodput_per_10s"] / max(few["goodput_per_10s"], 1e-9),
-        "healthz_during_large_body": {
-            "median_ms": 1e3 * statistics.median(health) if health else None,
-            "p99_ms": 1e3 * percentile(health, 0.99) if health else None,
-            "max_ms": 1e3 * max(health) if health else None,
-            "n": len(health),
-            "status": answered[0] if answered else None,
-        },
+        "healthz_during_large_body": large,
+        "fleet": fleet,
         "cpus": os.cpu_count(),
     }
     if args.json:
@@ -163,6 +220,15 @@ def main(argv: list[str] | None = None) -> int:
         f"/healthz while a 199 000-row log is identified: median {hb['median_ms']:.1f} ms, "
         f"p99 {hb['p99_ms']:.1f} ms, max {hb['max_ms']:.1f} ms ({hb['n']} reads)"
     )
+    if fleet is not None:
+        for name, what in (("post_celery", "posted (Celery mode, no worker)"),
+                           ("post_and_run_embedded", "posted and run (embedded)")):  # fmt: skip
+            f = fleet[name]
+            print(
+                f"/healthz while a {fleet['loops']}-loop fleet ({fleet['megabytes']:.1f} MB) is "
+                f"{what}: median {f['median_ms']:.1f} ms, p99 {f['p99_ms']:.1f} ms, max "
+                f"{f['max_ms']:.1f} ms ({f['n']} reads in {f['seconds']:.1f} s, {f['status']})"
+            )
     return 0
 
 

@@ -30,6 +30,10 @@ def jsonable(obj: Any, *, keep_nonfinite: bool = False) -> Any:
     if isinstance(obj, (list, tuple)):
         return [jsonable(v, keep_nonfinite=keep_nonfinite) for v in obj]
     if isinstance(obj, np.ndarray):
+        if obj.dtype.kind in "biu" or (
+            obj.dtype.kind == "f" and (keep_nonfinite or np.isfinite(obj).all())
+        ):
+            return obj.tolist()  # already Python's bools, ints and floats: no pass per item
         return jsonable(obj.tolist(), keep_nonfinite=keep_nonfinite)
     if isinstance(obj, (bool, np.bool_)):
         return bool(obj)

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import io
 import math
+from pathlib import Path
 from typing import Annotated, Any, cast
 
 import numpy as np
@@ -27,6 +28,7 @@ from pidpole_core.plants.logs import decode
 
 from ..answers import MAX_OFFSET, collapse, get_owned, read_json, require_succeeded, unprocessable
 from ..deps import DispatcherDep, OwnerDep, SessionDep, SettingsDep
+from ..limits import body_source
 from ..offload import Offload
 from ..resource import SUBMIT_RESPONSES, JobKind, resource_router
 from ..schemas import FleetLoopsPage, FleetOut, FleetPage, FleetResultOut, Progress
@@ -122,7 +124,6 @@ async def submit_fleet_route(
     """Queue a fleet: a long-format CSV (``text/csv``; its columns and the options as query
     parameters, named as ``pidpole fleet``'s flags) or JSON ``{"loops": [{"loop", "t", "u",
     "y"}], "current": {loop: [Kp, Ki, Kd]}, ...options}``; 202 with ``Location``."""
-    raw = await request.body()
     kind = request.headers.get("content-type", "").split(";")[0].strip().lower()
     offload = cast(Offload, request.app.state.offload)
     current = None
@@ -139,13 +140,15 @@ async def submit_fleet_route(
             raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, collapse(errors)) from None
         columns = {"loop": loop, "time": time, "input": input, "output": output,
                    "delimiter": delimiter, "decimal": decimal, "time_unit": time_unit}  # fmt: skip
-        # parsed in the fit pool's process (api.offload): a plant's long CSV would hold this
-        # process's interpreter for seconds
-        loops = await offload.run(_read_csv, raw, columns, settings.max_fleet_loops)
+        # parsed in the fit pool's process (api.offload) from the file the body was written to
+        # as it arrived (api.limits): a plant's long CSV would hold this process's interpreter
+        # for seconds, and its memory
+        source = await body_source(request)
+        loops = await offload.run(_read_csv, source, columns, settings.max_fleet_loops)
         record: dict[str, Any] = {"format": "csv", **columns, **options.model_dump()}
     else:
         options, loops, current = await offload.run(
-            _read_json, raw, settings.max_fleet_rows, settings.max_fleet_loops
+            _read_json, await request.body(), settings.max_fleet_rows, settings.max_fleet_loops
         )
         record = {"format": "json", **options.model_dump()}
     record["loops"] = len(loops)
@@ -184,11 +187,15 @@ def _loop_of(d: Any) -> LoopData:
     )
 
 
-def _read_csv(raw: bytes, columns: dict[str, Any], max_loops: int) -> list[LoopData]:
-    """The loops of a CSV body, or the 422 that names the query parameter at fault; the
-    loops are counted (one scan) before any is parsed."""
+def _read_csv(source: bytes | str, columns: dict[str, Any], max_loops: int) -> list[LoopData]:
+    """The loops of a CSV body (its bytes, or the path of the file that holds them), or the
+    422 that names the query parameter at fault; the loops are counted (one scan) before any
+    is parsed."""
     try:
-        log = read_long(io.StringIO(decode(raw), newline=""), **columns)
+        if isinstance(source, str):  # read line by line (with the same decoding rules)
+            log = read_long(Path(source), **columns)
+        else:
+            log = read_long(io.StringIO(decode(source), newline=""), **columns)
         if len(log) > max_loops:
             log.close()
             raise unprocessable(("body",), f"{len(log)} loops: at most {max_loops} per fleet")

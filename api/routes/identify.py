@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Annotated, Any, cast
 
 import numpy as np
@@ -22,7 +23,7 @@ from ..deps import (
     OwnerDep,
     SettingsDep,
 )
-from ..limits import line_ends
+from ..limits import body_source, line_ends
 from ..offload import Offload
 from ..schemas import IdentificationOut, IdentifyIn
 
@@ -83,10 +84,13 @@ async def identify_model(
     # the body has arrived whole, within its size and row limits (RequestLimits); parsing and
     # fitting it run in a process of the fit pool (api.offload), so that a large log never
     # holds this process's interpreter: the other answers, /healthz among them, go on
-    raw = await request.body()
     kind = request.headers.get("content-type", "").split(";")[0].strip().lower()
     options: dict[str, Any] | None = None
-    if kind == "text/csv":
+    source: bytes | str
+    if kind != "text/csv":
+        source = await request.body()
+    else:  # the file the body was written to as it arrived (api.limits)
+        source = await body_source(request)
         if structure not in STRUCTURES:
             raise unprocessable(("query", "structure"), f"choose one of {', '.join(STRUCTURES)}")
         values = (time, input, output, delimiter, decimal, time_unit)
@@ -95,13 +99,13 @@ async def identify_model(
     offload = cast(Offload, request.app.state.offload)
     limit = settings.max_identify_rows
     out: dict[str, Any] = await offload.run(
-        identify_body, raw, options, limit, structure, initial_input, curves
+        identify_body, source, options, limit, structure, initial_input, curves
     )
     return out
 
 
 def identify_body(
-    raw: bytes,
+    raw: bytes | str,
     options: dict[str, Any] | None,
     limit: int,
     structure: str,
@@ -110,7 +114,14 @@ def identify_body(
 ) -> dict[str, Any]:
     """The identification document of a request's body: a log (``options``: the reader's, as
     the query gave them) or JSON (``options`` None), or the HTTP error that says what is wrong
-    with it. Module-level, so that a pool process can run it."""
+    with it; ``raw`` is the body's bytes or the path of the file that holds them. Module-level,
+    so that a pool process can run it."""
+    if isinstance(raw, str):
+        try:
+            raw = Path(raw).read_bytes()
+        except OSError:  # the server's temporary file, gone: not the caller's fault
+            raise HTTPException(503, "the body's file could not be read; try again",
+                                headers={"Retry-After": "1"}) from None  # fmt: skip
     if options is not None:
         log = _read_log(raw, limit, options)
         t, u, y = log.t, log.u, log.y

@@ -52,6 +52,12 @@ _SNIFF_LINES = 50
 _NUMBER = re.compile(r"[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?|[+-]?(inf|nan)", re.I)
 _COMMA_NUMBER = re.compile(r"[+-]?\d+,\d+([eE][+-]?\d+)?")
 _INNER_SPACE = re.compile(r"\S\s+\S")
+#: what the csv module reads otherwise than a plain split: quotes, line breaks, NUL
+_CSV_SPECIAL = re.compile('["\r\n\x00]')
+_FIELD_LIMIT = csv.field_size_limit()
+#: a column of finite numbers ``_NUMBER`` reads, one per line, space around each allowed
+_FINITE = r"[^\S\n]*[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?[^\S\n]*"
+_FINITE_COLUMN = re.compile(rf"(?:{_FINITE}\n)*{_FINITE}")
 
 
 @dataclass(frozen=True)
@@ -257,6 +263,10 @@ def _comment_header(
 def _split(line: str, delimiter: str | None) -> list[str]:
     if delimiter is None:
         return line.split()
+    if line and len(line) <= _FIELD_LIMIT and not _CSV_SPECIAL.search(line):
+        # no quote, line break or NUL: the csv module cuts at every delimiter, so does split
+        # (a reader per line cost more than the rest of a long log's parse)
+        return line.split(delimiter)
     try:
         return next(csv.reader([line], delimiter=delimiter))
     except csv.Error as exc:  # a cell past the csv module's limit (131072 characters)
@@ -364,6 +374,18 @@ def _cell(row: tuple[int, list[str]], j: int, role: str, label: str) -> str:
 def _numbers(
     rows: Sequence[tuple[int, list[str]]], j: int, role: str, label: str, decimal: str
 ) -> np.ndarray:
+    if rows and all(j < len(cells) for _, cells in rows):
+        # the whole column at once when every cell is a plain finite number (what the loop
+        # below takes, value for value: the same float of the same text); else cell by cell,
+        # for the message
+        text = "\n".join(cells[j] for _, cells in rows)
+        plain = decimal == "." or "." not in text  # a '.' is no number's with decimal ','
+        if decimal == ",":
+            text = text.replace(",", ".")
+        if plain and _FINITE_COLUMN.fullmatch(text):
+            values = np.array(list(map(float, text.split("\n"))))
+            if np.isfinite(values).all():
+                return values
     out = np.empty(len(rows))
     for k, row in enumerate(rows):
         cell = _cell(row, j, role, label)

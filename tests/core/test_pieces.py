@@ -21,6 +21,25 @@ def test_the_codec_keeps_every_float_exactly_infinities_included(values):
     assert all(type(v) is float for v in back["x"])
 
 
+@given(
+    st.lists(st.floats(), max_size=12),
+    st.sampled_from([np.float64, np.float32, np.int64, np.int8, np.bool_, np.complex128]),
+    st.booleans(),
+)
+def test_an_array_converts_as_its_items_one_by_one(values, dtype, keep):
+    # the reference: the array's items converted one at a time (the path before the whole
+    # array's shortcut); a 2-D array too
+    from pidpole_core.serialize import jsonable
+
+    with np.errstate(all="ignore"):
+        a = np.array([v if np.isfinite(v) or dtype in (np.float64, np.float32, np.complex128)
+                      else 0.0 for v in values]).astype(dtype)  # fmt: skip
+    want = [jsonable(x, keep_nonfinite=keep) for x in a]
+    got = jsonable(a, keep_nonfinite=keep)
+    assert str(got) == str(want)  # NaN compares by its text
+    assert str(jsonable(np.vstack([a, a]), keep_nonfinite=keep)) == str([want, want])
+
+
 def test_the_codec_writes_nan_and_numpy_scalars():
     back = decode(encode([np.float64(math.nan), np.int64(3), np.bool_(True), None]))
     assert math.isnan(back[0]) and back[1:] == [3, True, None]

@@ -325,3 +325,50 @@ def test_a_decimal_comma_that_was_not_detected_is_named():
     rows = [f"{k};{1 if k > 3 else 0};20" for k in range(60)] + ["60;1;20,5"]
     with pytest.raises(DataError, match=r"decimal mark was taken as '\.'"):
         parse_log("t;u;y\n" + "\n".join(rows) + "\n")
+
+
+# --- the fast paths: the same cells and numbers as the cell-by-cell readers ------------------
+
+_CELL = st.text(alphabet=st.sampled_from(list('0123456789.,;\t -+eE"\r\x00ab٣ ')), max_size=12)
+
+
+@settings(max_examples=300, deadline=None)
+@given(cells=st.lists(_CELL, min_size=1, max_size=6), sep=st.sampled_from([",", ";", "\t"]))
+def test_a_line_splits_as_the_csv_module_splits_it(cells, sep):
+    # the reference: the csv module itself, one reader per line (what _split did before its
+    # fast path); lines with quotes, CR or NUL take the reader, the others a plain split
+    import csv
+
+    from pidpole_core.plants.logs import _split
+
+    line = sep.join(cells)
+    try:
+        want = next(csv.reader([line], delimiter=sep))
+    except (csv.Error, StopIteration):
+        return  # the reader's own refusals: the same code path answers them
+    assert _split(line, sep) == want
+
+
+_NUMBERISH = st.one_of(
+    st.floats(allow_nan=False, allow_infinity=False).map(repr),
+    st.integers(-(10**20), 10**20).map(str),
+    st.sampled_from(["1e999", "-0", ".5", "5.", " 2.5 ", "1,5", "1.5e-3", "inf", "nan", "٣",
+                     "+7", "1_000", "0x10", "", "1 2", "\u20072"]),
+)  # fmt: skip
+
+
+@settings(max_examples=300, deadline=None)
+@given(cells=st.lists(_NUMBERISH, min_size=1, max_size=8), decimal=st.sampled_from([".", ","]))
+def test_a_column_reads_as_cell_by_cell(cells, decimal):
+    # the reference: _as_number on each cell (the reader's definition of a number), finite
+    from pidpole_core.plants.logs import _as_number, _numbers
+
+    rows = [(k + 2, [c]) for k, c in enumerate(cells)]
+    want = [_as_number(c, decimal) for c in cells]
+    try:
+        got = _numbers(rows, 0, "input", "u", decimal)
+    except DataError:
+        assert any(v is None or not math.isfinite(v) for v in want)
+        return
+    assert all(v is not None and math.isfinite(v) for v in want)
+    assert got.tolist() == want

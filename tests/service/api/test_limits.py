@@ -394,3 +394,63 @@ def test_bench_names_are_case_insensitive_over_http_too(sqlite_url):
         assert r.status_code == 200
         job = c.post("/v1/jobs", json={**SMALL, "plant": {"name": "g5"}})
         assert job.status_code == 202 and job.json()["request"]["plant"]["name"] == "G5"
+
+
+def _spooled_files(folder) -> list[str]:
+    return sorted(p.name for p in folder.glob("pidpole-body-*"))
+
+
+def test_csv_bodies_are_written_to_a_file_the_parse_reads_and_removed_after(
+    sqlite_url, tmp_path, monkeypatch
+):
+    # a log and a fleet's long log arrive in a temporary file (not in the API's memory); the
+    # process that parses them gets its path; it is gone once answered, a 422 or 413 too
+    import tempfile
+
+    from pidpole.api import offload
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    seen: list[tuple[str, bool]] = []
+    run = offload.Offload.run
+
+    async def spy(self, fn, *args):
+        if isinstance(args[0], str):
+            seen.append((args[0], (tmp_path / args[0]).exists()))
+        return await run(self, fn, *args)
+
+    monkeypatch.setattr(offload.Offload, "run", spy)
+    log = "t,u,y\n" + "".join(f"{0.1 * i},{int(i >= 10)},{1 - math.exp(-max(i - 20, 0) / 9)}\n"
+                              for i in range(300))  # fmt: skip
+    fleet = "loop,t,u,y\n" + "".join(f"L{k},{line}" for k in (1, 2) for line in
+                                     log.splitlines(keepends=True)[1:])  # fmt: skip
+    with client_for(sqlite_url, fit_processes=0, max_identify_rows=1000) as c:
+        r = c.post("/v1/identify", content=log, headers={"content-type": "text/csv"})
+        assert r.status_code == 200, r.text
+        r = c.post("/v1/fleets", params={"loop": "loop", "samples": 2000}, content=fleet,
+                   headers={"content-type": "text/csv"})  # fmt: skip
+        assert r.status_code == 202, r.text
+        r = c.post("/v1/identify", content="t,u,y\n1,2\n", headers={"content-type": "text/csv"})
+        assert r.status_code == 422
+        r = c.post("/v1/identify", content="t,u,y\n" + "1,0,0\n" * 1200,
+                   headers={"content-type": "text/csv"})  # fmt: skip
+        assert r.status_code == 413
+        # JSON stays a body in memory (it is parsed whole)
+        r = c.post("/v1/identify", json={"t": [0, 1, 2], "u": [0, 1, 1], "y": [0, 0, 1]})
+        assert r.status_code in (200, 422)
+    assert len(seen) == 3 and all(exists for _, exists in seen)  # the 413 never reached a route
+    assert all(str(tmp_path) in path for path, _ in seen)
+    assert _spooled_files(tmp_path) == []
+
+
+def test_no_room_for_a_csv_body_is_503_with_retry_after(sqlite_url, monkeypatch):
+    import errno
+    import tempfile
+
+    def full(*args, **kwargs):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    with client_for(sqlite_url, fit_processes=0) as c:
+        monkeypatch.setattr(tempfile, "NamedTemporaryFile", full)
+        r = c.post("/v1/identify", content="t,u,y\n0,0,0\n", headers={"content-type": "text/csv"})
+    assert r.status_code == 503 and r.headers["retry-after"] == "30"
+    assert "no room" in r.json()["detail"]
