@@ -101,7 +101,7 @@ def resource_router(kind: JobKind) -> APIRouter:
     def own(values: dict[str, Any]) -> Any:
         return get_owned(values["session"], kind.model, values[id_param], values["owner"], noun)
 
-    async def submit(**v: Any) -> BaseModel:
+    async def submit(**v: Any) -> Response:
         # the whole submission in one worker thread, its session opened and closed there: a
         # session dependency and a plain function would hop to a thread three times
         def work() -> tuple[str, BaseModel]:
@@ -110,8 +110,14 @@ def resource_router(kind: JobKind) -> APIRouter:
                 return row.id, kind.to_out(row)
 
         row_id, out = await run_in_threadpool(work)
-        v["response"].headers["Location"] = f"{prefix}/{row_id}"
-        return out
+        # the document as the response model writes it, without FastAPI validating the model
+        # it was built as once more (a submission's answer is on every client's path)
+        return Response(
+            out.model_dump_json(),
+            status.HTTP_202_ACCEPTED,
+            {"Location": f"{prefix}/{row_id}"},
+            media_type="application/json",
+        )
 
     if kind.submit_route:
         router.add_api_route(
@@ -121,7 +127,6 @@ def resource_router(kind: JobKind) -> APIRouter:
                 f"submit_{noun}",
                 [
                     parameter("request", kind.request),
-                    parameter("response", Response),
                     parameter("settings", SettingsDep),
                     owner,
                     parameter("dispatcher", DispatcherDep),

@@ -66,24 +66,26 @@ def _roots_loop(polys: np.ndarray) -> np.ndarray:
     return out
 
 
+#: the child's own peak (VmHWM, per address space): ru_maxrss would keep the larger peak of
+#: this process, which the child is spawned from
+_HWM = (
+    "def hwm():\n"
+    "    for line in open('/proc/self/status'):\n"
+    "        if line.startswith('VmHWM:'):\n"
+    "            return int(line.split()[1])\n"
+)
+
+
 def _peak_memory(samples: int, plant: str) -> dict:
     code = (
-        "import json, resource, time\n"
-        "from pidpole_core import design, test_bench\n"
+        "import json, time\n" + _HWM + "from pidpole_core import design, test_bench\n"
         "t = time.perf_counter()\n"
         f"r = design(test_bench()[{plant!r}], {samples}, 1, preset='published')\n"
         "t = time.perf_counter() - t\n"
-        "print(json.dumps({'seconds': t, 'maxrss_kb': "
-        "resource.getrusage(resource.RUSAGE_SELF).ru_maxrss,"
-        " 'stable': sum(r.counts.values())}))\n"
+        "print(json.dumps({'seconds': t, 'maxrss_kb': hwm(), 'stable': sum(r.counts.values())}))\n"
     )
     base = subprocess.run(
-        [
-            sys.executable,
-            "-c",
-            "import pidpole_core, sklearn.cluster, resource;"
-            "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)",
-        ],
+        [sys.executable, "-c", _HWM + "import pidpole_core, sklearn.cluster\nprint(hwm())"],
         capture_output=True,
         text=True,
         check=True,

@@ -278,6 +278,40 @@ def test_postgresql_refusing_connections_mid_certification(pg_database, redis_se
     assert without_timing(doc) == library
 
 
+def test_a_certification_survives_redis_restarted_empty_mid_run(database_url, queue_prefix,
+                                                                 library):  # fmt: skip
+    # the broker's fault for certifications, as jobs and fleets have it: every queued and
+    # delivered piece gone; the sweep re-dispatches from the database, the document unchanged
+    from tests.helpers import require
+
+    from .helpers import RedisProcess
+
+    redis_proc = RedisProcess()
+    require(redis_proc.binary is not None, "redis-server is not installed")
+    redis_proc.start()
+    settings = dict(database_url=database_url, broker_url=redis_proc.url,
+                    queue_prefix=queue_prefix, **FAST)  # fmt: skip
+    worker = Worker(service_env(**settings))
+    try:
+        with TestClient(create_app(Settings(**settings), migrate=True)) as c:
+            worker.start()
+            cid = c.post("/v1/certifications", json={**BODY, "shards": 3}).json()["id"]
+            deadline = time.time() + 120
+            while c.get(f"/v1/certifications/{cid}").json()["progress"]["done"] < 1:
+                assert time.time() < deadline
+                time.sleep(0.02)
+            redis_proc.kill()
+            time.sleep(1)
+            redis_proc.start()  # back, empty
+            done = wait_finished(c, f"/v1/certifications/{cid}", timeout=180, interval=0.2)
+            assert done["status"] == "succeeded", done
+            doc = c.get(f"/v1/certifications/{cid}/result").json()
+    finally:
+        worker.stop()
+        redis_proc.kill()
+    assert without_timing(doc) == library
+
+
 def test_extreme_ranges_are_refused_and_runs_count_in_the_sample_budget(tmp_path):
     with embedded(f"sqlite:///{tmp_path / 'b.db'}", max_active_samples_per_key=60_000) as c:
         for region, loc in (({"T": [1e-300, 1e300]}, ["body", "region", "ranges", "T", 0]),

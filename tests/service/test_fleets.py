@@ -199,6 +199,39 @@ def test_a_fleet_survives_redis_restarted_empty_mid_fleet(database_url, queue_pr
         assert run is not None and run.recoveries >= 1
 
 
+def test_a_fleet_survives_postgresql_refusing_connections_mid_fleet(pg_database, redis_server,
+                                                                    queue_prefix, fleet_csv,
+                                                                    library):  # fmt: skip
+    # the database's fault for fleets, as jobs and certifications have it: every process
+    # reaches PostgreSQL through a proxy that is cut for longer than the retries last
+    from sqlalchemy.engine import make_url
+
+    from .helpers import TcpProxy
+
+    real = make_url(pg_database)
+    proxy = TcpProxy(real.host or "127.0.0.1", real.port or 5432).restore()
+    through = real.set(host="127.0.0.1", port=proxy.port).render_as_string(hide_password=False)
+    settings = dict(database_url=through, broker_url=redis_server, queue_prefix=queue_prefix,
+                    outage_tolerance=2.0, retry_backoff_max=1.0, **FAST)  # fmt: skip
+    with TestClient(create_app(Settings(**settings), migrate=True)) as c:
+        worker = Worker(service_env(**settings)).start()
+        try:
+            fid = submit_csv(c, fleet_csv, batch=2)
+            deadline = time.time() + 120
+            while c.get(f"/v1/fleets/{fid}").json()["progress"]["done"] < 2:
+                assert time.time() < deadline
+                time.sleep(0.05)
+            proxy.cut()
+            assert c.get(f"/v1/fleets/{fid}").status_code == 503
+            time.sleep(8)  # the in-flight pieces give up
+            proxy.restore()
+            doc = finished(c, fid, timeout=300)
+        finally:
+            worker.stop()
+            proxy.cut()
+    assert without_timing(doc) == without_timing(library)  # no loop lost, none twice
+
+
 def test_limits_hold_before_the_work_is_done(tmp_path, fleet_csv):
     # review: the loops were all parsed before their number was checked; JSON skipped the
     # row limit; a column the query names wrongly was a fleet of unreadable loops
