@@ -110,8 +110,8 @@ def _say_compiling(order: int, check_order: int) -> None:
     from ..tuning.pipeline.compiled import cache_dir
 
     print(
-        f"pidpole: compiling the sampling kernel once (Padé orders {order}/{check_order}, a "
-        f"few seconds; cached in {cache_dir()})",
+        f"pidpole: compiling the sampling kernel once (Padé orders {order}/{check_order}, "
+        f"10-20 s; cached in {cache_dir()})",
         file=sys.stderr,
     )
 

@@ -172,31 +172,80 @@ class _Emitter:
         return name
 
 
-#: A block through the stage, per pole type: the stability kernel on sub-blocks of
-#: ``stable.shape[1]`` samples (a multiple of 8 dividing ``chunk``: the kernel's outputs stay
-#: in cache for the reduction that reads them back), then the reduction of each sub-block and
-#: the sums of each chunk.
-_STAGE = """
+def _stage_lines(pt: str, prologue: list[str], loops: list[str]) -> list[str]:
+    """``stage_<pt>``: a block through the stage. The stability loops (``loops``, written out
+    again here: a call would have the compiler optimise them a second time, inlined) run on
+    sub-blocks of ``stable.shape[1]`` samples (a multiple of 8 dividing ``chunk``: their
+    outputs stay in cache for the reduction that reads them back), then each sub-block is
+    reduced, and each chunk's sums are closed."""
+    args = ("specs, loop, check, lead, kp_codes, lsq_scale, stable, words, Kp, Ki, Kd, R, "
+            "chunk, counts, sums, pos, gather, packed")  # fmt: skip
+    return [
+        "", "", "@_jit", f"def stage_{pt}({args}):", *prologue,
+        "    total = specs.shape[1]",
+        "    sub = stable.shape[1]",
+        "    k = np.zeros(kp_codes.size, np.int64)",
+        "    for c in range(kp_codes.size):",
+        "        counts[c] = 0",
+        "        sums[c, 0] = 0.0",
+        "        sums[c, 1] = 0.0",
+        "        sums[c, 2] = 0.0",
+        "    for s0 in range(0, total, sub):",
+        "        S = min(sub, total - s0)",
+        *("    " + line for line in loops),
+        "        _gather(S, s0, words, Kp, Ki, Kd, k, counts, pos, gather, packed)",
+        "        if (s0 + S) % chunk == 0 or s0 + S == total:",
+        "            _close_chunk(k, counts, sums, gather)",
+    ]  # fmt: skip
 
-@_jit
-def stage_{pt}(specs, loop, check, lead, kp_codes, lsq_scale, stable, words, Kp, Ki, Kd, R,
-               chunk, counts, sums, pos, gather, packed):
-    S = specs.shape[1]
-    sub = stable.shape[1]
-    k = np.zeros(kp_codes.size, np.int64)
-    for c in range(kp_codes.size):
-        counts[c] = 0
-        sums[c, 0] = 0.0
-        sums[c, 1] = 0.0
-        sums[c, 2] = 0.0
-    for lo in range(0, S, sub):
-        n = min(sub, S - lo)
-        stability_{pt}(specs, lo, n, loop, check, lead, kp_codes, lsq_scale, stable, Kp, Ki,
-                       Kd, R)
-        _gather(n, lo, words, Kp, Ki, Kd, k, counts, pos, gather, packed)
-        if (lo + n) % chunk == 0 or lo + n == S:
-            _close_chunk(k, counts, sums, gather)
-"""
+
+def _kernel_lines(kind: str, pt: str, order: int, check_order: int) -> tuple[list[str], list[str]]:
+    """The ``gains`` or ``stability`` kernel of a pole type: its prologue (the loop
+    polynomial's coefficients as locals) and its two loops over samples ``s0 .. s0 + S - 1``."""
+    n, nc = order + 3, check_order + 3
+    ind, ind2 = " " * 8, " " * 12
+    prologue = []
+    for r, name in enumerate(("A", "Bp", "Bi", "Bd")):
+        prologue += [f"    {name}{k} = loop[{r}, {k}]" for k in range(n + 1)]
+    body: list[str] = []
+    e = _Emitter()
+    body += ["    for s in range(S):", f"{ind}m = specs[0, s0 + s]",
+             f"{ind}zc = specs[1, s0 + s]", f"{ind}wc = specs[2, s0 + s]"]  # fmt: skip
+    d = _desired(e, pt, order, ind)
+    ki = e.let(f"(lead * {d[0]} - A0) / Bi0", ind)
+    kd = e.let(f"(lead * {d[n - 1]} - A{n - 1}) / Bd{n - 1}", ind)
+    num = "0.0"
+    for k in range(1, n - 1):
+        res = e.let(f"lead * {d[k]} - A{k} - {ki} * Bi{k} - {kd} * Bd{k}", ind)
+        e.lines.append(f"{ind}R[{k}, s] = {res}")
+        # sum(Bp[k] residual[k]) from 0, in k order, as _solve_columns
+        num = e.let(f"{num} + Bp{k} * {res}", ind)
+    e.lines += [f"{ind}R[0, s] = {num}", f"{ind}Ki[s] = {ki}", f"{ind}Kd[s] = {kd}"]
+    body += e.lines
+    body += ["    for c in range(kp_codes.size):",
+             "        code = kp_codes[c]",
+             "        div = lsq_scale if code == 0 else loop[1, code]"]  # fmt: skip
+    if kind == "stability":
+        for r, name in enumerate(("A", "Bp", "Bi", "Bd")):
+            body += [f"        C{name}{k} = check[{r}, {k}]" for k in range(nc + 1)]
+        body += [f"        live{j} = CBp{j} != 0.0" for j in range(nc + 1)]
+    e = _Emitter()
+    e.lines += [f"{ind}for s in range(S):", f"{ind2}kp = R[code, s] / div",
+                f"{ind2}Kp[c, s] = kp"]  # fmt: skip
+    if kind == "stability":
+        e.lines += [f"{ind2}ki = Ki[s]", f"{ind2}kd = Kd[s]"]
+        base = [e.let(f"CA{j} + ki * CBi{j} + kd * CBd{j}", ind2) for j in range(nc)]
+        base.append("1.0")
+        cols = [
+            e.let(f"(kp * CBp{j} + {base[j]}) if live{j} else {base[j]}", ind2)
+            for j in range(nc + 1)
+        ]
+        ok = _routh(e, cols, ind2)
+        e.lines.append(
+            f"{ind2}stable[c, s] = {ok} & (abs(ki) < _INF) & (abs(kd) < _INF) & (abs(kp) < _INF)"
+        )
+    body += e.lines
+    return prologue, body
 
 
 def _desired(e: _Emitter, pole_type: str, order: int, indent: str) -> list[str]:
@@ -247,9 +296,9 @@ def kernel_source(order: int, check_order: int) -> str:
     Each is two loops over the samples without branches, which the compiler vectorises: the
     first computes ``Ki``, ``Kd`` and the residuals of ``s^1 .. s^(r+1)`` (and the
     least-squares numerator) into ``R``; the second, once per Kp candidate, divides, and for
-    ``stability`` builds ``Delta`` and runs the Routh recurrence.
+    ``stability`` builds ``Delta`` and runs the Routh recurrence. ``stage_<pole type>`` runs
+    a block through the stage (:func:`_stage_lines`).
     """
-    n, nc = order + 3, check_order + 3
     head = [
         '"""Generated by pidpole_core.tuning.pipeline.codegen: do not edit."""',
         "import numpy as np",
@@ -259,51 +308,11 @@ def kernel_source(order: int, check_order: int) -> str:
         "_INF = np.inf",
     ]
     body: list[str] = []
-    ind, ind2 = " " * 8, " " * 12
+    args = "specs, s0, S, loop, check, lead, kp_codes, lsq_scale, stable, Kp, Ki, Kd, R"
     for pt in POLE_TYPES:
         for kind in ("gains", "stability"):
             # samples s0 .. s0 + S - 1 of specs, results at 0 .. S - 1
-            args = "specs, s0, S, loop, check, lead, kp_codes, lsq_scale, stable, Kp, Ki, Kd, R"
-            body += ["", "", "@_jit", f"def {kind}_{pt}({args}):"]
-            for r, name in enumerate(("A", "Bp", "Bi", "Bd")):
-                body += [f"    {name}{k} = loop[{r}, {k}]" for k in range(n + 1)]
-            e = _Emitter()
-            body += ["    for s in range(S):", f"{ind}m = specs[0, s0 + s]",
-                     f"{ind}zc = specs[1, s0 + s]", f"{ind}wc = specs[2, s0 + s]"]  # fmt: skip
-            d = _desired(e, pt, order, ind)
-            ki = e.let(f"(lead * {d[0]} - A0) / Bi0", ind)
-            kd = e.let(f"(lead * {d[n - 1]} - A{n - 1}) / Bd{n - 1}", ind)
-            num = "0.0"
-            for k in range(1, n - 1):
-                res = e.let(f"lead * {d[k]} - A{k} - {ki} * Bi{k} - {kd} * Bd{k}", ind)
-                e.lines.append(f"{ind}R[{k}, s] = {res}")
-                # sum(Bp[k] residual[k]) from 0, in k order, as _solve_columns
-                num = e.let(f"{num} + Bp{k} * {res}", ind)
-            e.lines += [f"{ind}R[0, s] = {num}", f"{ind}Ki[s] = {ki}", f"{ind}Kd[s] = {kd}"]
-            body += e.lines
-            body += ["    for c in range(kp_codes.size):",
-                     "        code = kp_codes[c]",
-                     "        div = lsq_scale if code == 0 else loop[1, code]"]  # fmt: skip
-            if kind == "stability":
-                for r, name in enumerate(("A", "Bp", "Bi", "Bd")):
-                    body += [f"        C{name}{k} = check[{r}, {k}]" for k in range(nc + 1)]
-                body += [f"        live{j} = CBp{j} != 0.0" for j in range(nc + 1)]
-            e = _Emitter()
-            e.lines += [f"{ind}for s in range(S):", f"{ind2}kp = R[code, s] / div",
-                        f"{ind2}Kp[c, s] = kp"]  # fmt: skip
-            if kind == "stability":
-                e.lines += [f"{ind2}ki = Ki[s]", f"{ind2}kd = Kd[s]"]
-                base = [e.let(f"CA{j} + ki * CBi{j} + kd * CBd{j}", ind2) for j in range(nc)]
-                base.append("1.0")
-                cols = [
-                    e.let(f"(kp * CBp{j} + {base[j]}) if live{j} else {base[j]}", ind2)
-                    for j in range(nc + 1)
-                ]
-                ok = _routh(e, cols, ind2)
-                e.lines.append(
-                    f"{ind2}stable[c, s] = {ok} & (abs(ki) < _INF) & (abs(kd) < _INF)"
-                    " & (abs(kp) < _INF)"
-                )
-            body += e.lines
-        body += _STAGE.format(pt=pt).splitlines()
+            prologue, loops = _kernel_lines(kind, pt, order, check_order)
+            body += ["", "", "@_jit", f"def {kind}_{pt}({args}):", *prologue, *loops]
+        body += _stage_lines(pt, *_kernel_lines("stability", pt, order, check_order))
     return "\n".join(head + body) + "\n" + _REDUCE

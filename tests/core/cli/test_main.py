@@ -65,7 +65,7 @@ def test_help_texts_are_complete():
 
 
 def test_the_first_run_says_it_compiles_the_kernel_and_the_second_does_not(tmp_path):
-    # issue 30: the first design after an installation compiles for a few seconds; it says so
+    # issue 30: the first design after an installation compiles its kernels; it says so
     env = {"PIDPOLE_KERNEL_CACHE": str(tmp_path / "kernels"), "PIDPOLE_KERNEL": "auto"}
     args = ("design", "--plant", "G5", "--samples", "600000", "--no-progress", "--json")
     first = run(*args, env=env)
