@@ -138,9 +138,13 @@ class RequestLimits:
             await self._read(scope, receive, send, path, limit, rows, spool)
         finally:
             if spool is not None:
-                spool.close()
-                with contextlib.suppress(OSError):
-                    os.unlink(spool.name)
+                try:
+                    spool.close()  # flushes what is buffered: on a full disk, fails again
+                except OSError:
+                    pass
+                finally:
+                    with contextlib.suppress(OSError):
+                        os.unlink(spool.name)
 
     async def _read(
         self,

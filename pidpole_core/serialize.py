@@ -31,7 +31,9 @@ def jsonable(obj: Any, *, keep_nonfinite: bool = False) -> Any:
         return [jsonable(v, keep_nonfinite=keep_nonfinite) for v in obj]
     if isinstance(obj, np.ndarray):
         if obj.dtype.kind in "biu" or (
-            obj.dtype.kind == "f" and (keep_nonfinite or np.isfinite(obj).all())
+            obj.dtype.kind == "f"
+            and obj.dtype.itemsize <= 8  # longdouble items stay numpy's
+            and (keep_nonfinite or np.isfinite(obj).all())
         ):
             return obj.tolist()  # already Python's bools, ints and floats: no pass per item
         return jsonable(obj.tolist(), keep_nonfinite=keep_nonfinite)

@@ -193,7 +193,11 @@ def _read_csv(source: bytes | str, columns: dict[str, Any], max_loops: int) -> l
     is parsed."""
     try:
         if isinstance(source, str):  # read line by line (with the same decoding rules)
-            log = read_long(Path(source), **columns)
+            try:
+                log = read_long(Path(source), **columns)
+            except OSError:  # the server's temporary file, gone: not the caller's fault
+                raise HTTPException(503, "the body's file could not be read; try again",
+                                    headers={"Retry-After": "1"}) from None  # fmt: skip
         else:
             log = read_long(io.StringIO(decode(source), newline=""), **columns)
         if len(log) > max_loops:

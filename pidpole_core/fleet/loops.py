@@ -169,9 +169,13 @@ def read_long(
     if isinstance(source, (str, Path)):
         with open(source, "rb") as fh:
             head = fh.read(1 << 16)
-        # the logs' rules (decode): UTF-16 by its mark, UTF-8 if the whole file is, else
-        # Windows-1252; the file is read once more when a byte past the first is not UTF-8
-        encodings = [(_encoding(head), "strict"), ("cp1252", "replace")]
+        # the logs' rules (decode): UTF-16 by its mark (an error if it is not), UTF-8 if the
+        # whole file is, else Windows-1252; the file is read once more when a byte past the
+        # first is not UTF-8
+        first = _encoding(head)
+        encodings = [(first, "strict")]
+        if first != "utf-16":
+            encodings.append(("cp1252", "replace"))
         for k, (encoding, errors) in enumerate(encodings):
             try:
                 with open(source, encoding=encoding, errors=errors, newline="") as text:

@@ -55,9 +55,11 @@ _INNER_SPACE = re.compile(r"\S\s+\S")
 #: what the csv module reads otherwise than a plain split: quotes, line breaks, NUL
 _CSV_SPECIAL = re.compile('["\r\n\x00]')
 _FIELD_LIMIT = csv.field_size_limit()
-#: a column of finite numbers ``_NUMBER`` reads, one per line, space around each allowed
-_FINITE = r"[^\S\n]*[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?[^\S\n]*"
-_FINITE_COLUMN = re.compile(rf"(?:{_FINITE}\n)*{_FINITE}")
+#: a line that is not a finite number ``_NUMBER`` reads with the space float() strips around it
+#: (not the separators \x1c-\x1f, which str.strip takes and float does not); searched line by
+#: line, so memory stays constant whatever the column's length
+_FINITE = r"[^\S\n\x1c-\x1f]*[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?[^\S\n\x1c-\x1f]*"
+_NOT_FINITE_LINE = re.compile(rf"^(?!{_FINITE}$)", re.M)
 
 
 @dataclass(frozen=True)
@@ -382,7 +384,7 @@ def _numbers(
         plain = decimal == "." or "." not in text  # a '.' is no number's with decimal ','
         if decimal == ",":
             text = text.replace(",", ".")
-        if plain and _FINITE_COLUMN.fullmatch(text):
+        if plain and _NOT_FINITE_LINE.search(text) is None:
             values = np.array(list(map(float, text.split("\n"))))
             if np.isfinite(values).all():
                 return values

@@ -256,3 +256,21 @@ def test_limits_hold_before_the_work_is_done(tmp_path, fleet_csv):
             assert r.status_code == 422, r.text
             assert loc in [d["loc"] for d in r.json()["detail"]], r.json()
         assert c.get("/v1/fleets").json()["total"] == 0
+
+
+def test_a_fleet_body_that_is_not_what_its_mark_says_is_a_422_and_a_lost_file_a_503(tmp_path):
+    from fastapi import HTTPException
+
+    from pidpole.api.routes.fleets import _read_csv
+
+    columns = {"loop": "loop", "time": "t", "input": "u", "output": "y", "delimiter": None,
+               "decimal": None, "time_unit": "s"}  # fmt: skip
+    broken = tmp_path / "broken.csv"
+    broken.write_bytes("loop,t,u,y\nA,0,0,0\n".encode("utf-16") + b"\x00")  # odd length
+    for source in (str(broken), broken.read_bytes()):  # the spooled file, the bytes: alike
+        with pytest.raises(HTTPException) as err:
+            _read_csv(source, columns, 10)
+        assert err.value.status_code == 422 and err.value.detail[0]["loc"] == ["body"]
+    with pytest.raises(HTTPException) as err:
+        _read_csv(str(tmp_path / "gone.csv"), columns, 10)
+    assert err.value.status_code == 503

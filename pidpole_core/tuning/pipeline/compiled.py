@@ -241,7 +241,8 @@ class BlockStage:
         """The ``n`` samples of ``block`` (3, n) in this thread's buffer, as
         :func:`~pidpole_core.tuning.sampling.block_samples` draws them."""
         held = self._buffers(n)
-        u, specs = held.draws[:n], held.specs[:, :n]
+        # C-contiguous views of the buffers (a [:, :n] slice is not: a second compilation)
+        u, specs = held.draws[:n], held.specs.reshape(-1)[: 3 * n].reshape(3, n)
         self._module.scale_block(block_uniforms(seed, block, u), self._lows, self._widths, specs)
         return specs
 

@@ -202,7 +202,7 @@ def _sample_block(
             sums[key] += chunk_sums
     out: _BlockResult = {}
     for key in config.designs:
-        positions = np.concatenate(at[key])
+        positions = np.concatenate(at[key]) if at[key] else np.zeros(0, np.int64)
         n = len(positions)
         sparse = 0 < n and _is_sparse(n, size)
         out[key] = (n, sums[key], np.packbits(stable[key]), positions if sparse else None)

@@ -353,7 +353,8 @@ _NUMBERISH = st.one_of(
     st.floats(allow_nan=False, allow_infinity=False).map(repr),
     st.integers(-(10**20), 10**20).map(str),
     st.sampled_from(["1e999", "-0", ".5", "5.", " 2.5 ", "1,5", "1.5e-3", "inf", "nan", "٣",
-                     "+7", "1_000", "0x10", "", "1 2", "\u20072"]),
+                     "+7", "1_000", "0x10", "", "1 2", "\u20072", "4\x1c", "\x1f2,5", "\v3\f",
+                     "\u20285", "\x856"]),
 )  # fmt: skip
 
 
@@ -372,3 +373,9 @@ def test_a_column_reads_as_cell_by_cell(cells, decimal):
         return
     assert all(v is not None and math.isfinite(v) for v in want)
     assert got.tolist() == want
+
+
+def test_a_number_beside_a_separator_character_reads_as_before():
+    # str.strip takes \x1c-\x1f, float() does not: the cell reader strips first
+    log = parse_log("t,u,y\n0,0,0\n1,1,0.5\n2,1,0.9\x1f\n")
+    assert log.y.tolist() == [0.0, 0.5, 0.9]

@@ -131,6 +131,21 @@ def test_the_compiled_stage_is_the_chunked_path_on_a_partial_and_sparse_block():
                 cfg.designs)  # fmt: skip
 
 
+def test_a_short_last_block_and_an_empty_one_need_no_second_compilation():
+    # a thread's buffers from a full block, then the short last block: its samples are a
+    # C-contiguous view, so each compiled function keeps one version; a block past the
+    # samples is empty on either path
+    cfg = design_config(test_bench()["G5"], BLOCK_SIZE + 5, 3, preset="published")
+    same_shards(sample_shard(cfg, 0, 2, kernel="numpy"), sample_shard(cfg, 0, 2, kernel="numba"),
+                cfg.designs)  # fmt: skip
+    module = _module(cfg.pade_order, cfg.pade_order)
+    for name in ("scale_block", "stage_complex", "stage_real", "stage_mixed"):
+        assert len(getattr(module, name).signatures) == 1, name
+    small = design_config(test_bench()["G5"], 10, 3, preset="published")
+    same_shards(sample_shard(small, 0, 2, kernel="numpy"),
+                sample_shard(small, 0, 2, kernel="numba"), small.designs)  # fmt: skip
+
+
 @pytest.mark.parametrize("threads", [2, 3])
 def test_threads_never_change_a_number(threads):
     cfg = design_config(test_bench()["G7"], 5 * BLOCK_SIZE + 3, 9, preset="published")

@@ -454,3 +454,37 @@ def test_no_room_for_a_csv_body_is_503_with_retry_after(sqlite_url, monkeypatch)
         r = c.post("/v1/identify", content="t,u,y\n0,0,0\n", headers={"content-type": "text/csv"})
     assert r.status_code == 503 and r.headers["retry-after"] == "30"
     assert "no room" in r.json()["detail"]
+
+
+def test_a_disk_that_fills_while_a_csv_body_is_written_leaves_no_file(
+    sqlite_url, tmp_path, monkeypatch
+):
+    # the writes are buffered: the flush fails, then the close flushes and fails again; the
+    # answer is the 503 and the partial file is removed all the same
+    import errno
+    import tempfile
+
+    real = tempfile.NamedTemporaryFile
+
+    class Full:
+        def __init__(self, *args, **kwargs):
+            self._file = real(*args, **kwargs)
+            self.name = self._file.name
+
+        def write(self, chunk):
+            return len(chunk)
+
+        def flush(self):
+            raise OSError(errno.ENOSPC, "No space left on device")
+
+        def close(self):
+            self._file.close()
+            raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    with client_for(sqlite_url, fit_processes=0) as c:
+        monkeypatch.setattr(tempfile, "NamedTemporaryFile", Full)
+        r = c.post("/v1/identify", content="t,u,y\n0,0,0\n", headers={"content-type": "text/csv"})
+        assert r.status_code == 503 and "no room" in r.json()["detail"]
+        assert c.get("/healthz").status_code == 200
+    assert _spooled_files(tmp_path) == []
