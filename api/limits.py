@@ -132,7 +132,7 @@ class RequestLimits:
                 spool = tempfile.NamedTemporaryFile(prefix="pidpole-body-", suffix=".csv",
                                                     delete=False)  # fmt: skip
             except OSError:
-                await _answer(send, 503, NO_ROOM, {"Retry-After": "30"})
+                await _answer(send, 503, NO_ROOM, {"Retry-After": "30", "Connection": "close"})
                 return
         try:
             await self._read(scope, receive, send, path, limit, rows, spool)
@@ -197,7 +197,7 @@ class RequestLimits:
                 try:  # to the page cache: microseconds a chunk, on the event loop
                     spool.write(chunk)
                 except OSError:
-                    await _answer(send, 503, NO_ROOM, {"Retry-After": "30"})
+                    await _answer(send, 503, NO_ROOM, {"Retry-After": "30", "Connection": "close"})
                     return
             if not message.get("more_body", False):
                 break
@@ -205,7 +205,7 @@ class RequestLimits:
             try:
                 spool.flush()
             except OSError:
-                await _answer(send, 503, NO_ROOM, {"Retry-After": "30"})
+                await _answer(send, 503, NO_ROOM, {"Retry-After": "30", "Connection": "close"})
                 return
             scope.setdefault("state", {})[BODY_FILE] = spool.name
         replay = [{"type": "http.request", "body": b"".join(chunks), "more_body": False}]
