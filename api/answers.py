@@ -59,6 +59,12 @@ def require_succeeded(row: Job | Study | Run, noun: str) -> Result | StudyResult
     return row.result
 
 
+def body_file_lost() -> HTTPException:
+    """The 503 of a spooled body's file that is gone (the server's, not the caller's fault)."""
+    return HTTPException(503, "the body's file could not be read; try again",
+                         headers={"Retry-After": "1"})  # fmt: skip
+
+
 def unprocessable(loc: tuple[str | int, ...], message: str) -> HTTPException:
     """A 422 in FastAPI's own shape, ``loc`` naming the field."""
     return HTTPException(

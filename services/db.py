@@ -90,7 +90,12 @@ def session_scope(url: str) -> Iterator[Session]:
 
 def insert_for(session: Session):
     """The dialect's INSERT, which has ``ON CONFLICT`` on SQLite and PostgreSQL alike."""
-    if session.get_bind().dialect.name == "postgresql":
+    return dialect_insert(session.get_bind().dialect.name)
+
+
+def dialect_insert(dialect: str):
+    """:func:`insert_for` by the dialect's name (for statements built once per dialect)."""
+    if dialect == "postgresql":
         from sqlalchemy.dialects.postgresql import insert as pg_insert
 
         return pg_insert

@@ -17,6 +17,7 @@ from sqlalchemy.orm import Session
 from pidpole_core.exceptions import DataError, OptionError
 from pidpole_core.fleet import LoopData, fleet_steps
 
+from .db import dialect_insert
 from .dispatch import Dispatcher
 from .errors import InvalidRequest, QueueUnavailable, TooManyActive
 from .jobs import create_job, fail_job
@@ -55,10 +56,8 @@ def _admission_statements(
     samples it has to go, summed by the database from the index ``ix_jobs_admission`` (a
     key's queued jobs are never loaded), a run's budget (a certification's nominal design, a
     fleet's loops x samples; runs are few) from its JSON with them."""
-    from sqlalchemy.dialects import postgresql, sqlite
-
-    dialect_insert = postgresql.insert if dialect == "postgresql" else sqlite.insert
-    stmt = dialect_insert(Admission).values(owner=bindparam("owner"), touched_at=bindparam("now"))
+    values: dict[str, Any] = {"owner": bindparam("owner"), "touched_at": bindparam("now")}
+    stmt = dialect_insert(dialect)(Admission).values(values)
     lock = stmt.on_conflict_do_update(
         index_elements=[Admission.owner], set_={"touched_at": stmt.excluded.touched_at}
     )

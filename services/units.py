@@ -24,7 +24,7 @@ from typing import Any, Literal
 from sqlalchemy import select, update
 from sqlalchemy.orm import Session
 
-from .db import session_scope
+from .db import dialect_insert, session_scope
 from .models import Task, utcnow
 
 log = logging.getLogger(__name__)
@@ -110,9 +110,7 @@ def _task_upsert(dialect: str) -> Any:
     """The tasks' upsert, built once per dialect (building it, ``excluded`` above all, cost
     more than running it): a unit dispatched again keeps its heartbeat, so a running copy
     stays visible."""
-    from sqlalchemy.dialects import postgresql, sqlite
-
-    stmt = (postgresql.insert if dialect == "postgresql" else sqlite.insert)(Task)
+    stmt = dialect_insert(dialect)(Task)
     return stmt.on_conflict_do_update(
         index_elements=[Task.key],
         set_={"task_id": stmt.excluded.task_id, "dispatched_at": stmt.excluded.dispatched_at},

@@ -26,7 +26,15 @@ from pidpole_core.fleet import LoopData, read_long
 from pidpole_core.fleet.tune import write_csv
 from pidpole_core.plants.logs import decode
 
-from ..answers import MAX_OFFSET, collapse, get_owned, read_json, require_succeeded, unprocessable
+from ..answers import (
+    MAX_OFFSET,
+    body_file_lost,
+    collapse,
+    get_owned,
+    read_json,
+    require_succeeded,
+    unprocessable,
+)
 from ..deps import DispatcherDep, OwnerDep, SessionDep, SettingsDep
 from ..limits import body_source
 from ..offload import Offload
@@ -195,9 +203,8 @@ def _read_csv(source: bytes | str, columns: dict[str, Any], max_loops: int) -> l
         if isinstance(source, str):  # read line by line (with the same decoding rules)
             try:
                 log = read_long(Path(source), **columns)
-            except OSError:  # the server's temporary file, gone: not the caller's fault
-                raise HTTPException(503, "the body's file could not be read; try again",
-                                    headers={"Retry-After": "1"}) from None  # fmt: skip
+            except OSError:
+                raise body_file_lost() from None
         else:
             log = read_long(io.StringIO(decode(source), newline=""), **columns)
         if len(log) > max_loops:

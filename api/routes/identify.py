@@ -14,7 +14,7 @@ from pidpole_core.plants.identification import identify
 from pidpole_core.plants.logs import READER_OPTIONS, decode, parse_log
 from pidpole_core.serialize import jsonable
 
-from ..answers import invalid, read_json, unprocessable
+from ..answers import body_file_lost, invalid, read_json, unprocessable
 from ..deps import (
     AUTH_RESPONSES,
     BODY_RESPONSES,
@@ -119,9 +119,8 @@ def identify_body(
     if isinstance(raw, str):
         try:
             raw = Path(raw).read_bytes()
-        except OSError:  # the server's temporary file, gone: not the caller's fault
-            raise HTTPException(503, "the body's file could not be read; try again",
-                                headers={"Retry-After": "1"}) from None  # fmt: skip
+        except OSError:
+            raise body_file_lost() from None
     if options is not None:
         log = _read_log(raw, limit, options)
         t, u, y = log.t, log.u, log.y

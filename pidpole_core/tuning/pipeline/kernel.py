@@ -91,15 +91,7 @@ def _stable_chunk(
                 stable = exact_stable_params(g.K, g.L, g.omega, g.zeta, Kp, Ki, Kd)
                 out[pt, kf] = _stable_sums(config, stable, Kp, Ki, Kd)
         return out
-    if kernel == "numba":
-        order = config.stability_pade_order or config.pade_order
-        for pt in config.pole_types:
-            stable_of, kps, Ki, Kd = compiled.block_stability(
-                loop, check, config.pade_order, order, pt, specs, config.kp_from
-            )
-            for kf, Kp in kps.items():
-                out[pt, kf] = _stable_sums(config, stable_of[kf], Kp, Ki, Kd)
-        return out
+    # the Padé test with the compiled kernel runs whole blocks (_sample_block), never here
     n = check.degree
     live = [j for j in range(n + 1) if check.Bp[j] != 0.0]
     for pt in config.pole_types:
