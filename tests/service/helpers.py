@@ -170,6 +170,27 @@ class RedisProcess:
             self.proc.wait(10)
 
 
+def private_redis() -> RedisProcess:
+    """A started :class:`RedisProcess` (a skip, or a failure under ``CI=true``, without
+    ``redis-server``)."""
+    from tests.helpers import require
+
+    redis_proc = RedisProcess()
+    require(redis_proc.binary is not None, "redis-server is not installed")
+    return redis_proc.start()
+
+
+def proxied_database(url: str) -> tuple[TcpProxy, str]:
+    """A :class:`TcpProxy` to the PostgreSQL server of ``url``, accepting, and the URL that
+    reaches the same database through it."""
+    from sqlalchemy.engine import make_url
+
+    real = make_url(url)
+    proxy = TcpProxy(real.host or "127.0.0.1", real.port or 5432).restore()
+    through = real.set(host="127.0.0.1", port=proxy.port).render_as_string(hide_password=False)
+    return proxy, through
+
+
 class TcpProxy:
     """A loopback TCP proxy to ``target`` that can refuse connections for a while: an outage
     of the server behind it, as its clients see it (:meth:`cut` drops every connection and

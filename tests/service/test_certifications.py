@@ -245,13 +245,9 @@ def test_celery_certification_equals_the_library_and_survives_a_killed_worker(
 
 def test_postgresql_refusing_connections_mid_certification(pg_database, redis_server,
                                                            queue_prefix, library):  # fmt: skip
-    from sqlalchemy.engine import make_url
+    from .helpers import proxied_database
 
-    from .helpers import TcpProxy
-
-    real = make_url(pg_database)
-    proxy = TcpProxy(real.host or "127.0.0.1", real.port or 5432).restore()
-    through = real.set(host="127.0.0.1", port=proxy.port).render_as_string(hide_password=False)
+    proxy, through = proxied_database(pg_database)
     # every process reaches the database through the proxy; retries give up after 2 s, long
     # before the outage ends
     settings = dict(database_url=through, broker_url=redis_server, queue_prefix=queue_prefix,
@@ -282,13 +278,9 @@ def test_a_certification_survives_redis_restarted_empty_mid_run(database_url, qu
                                                                  library):  # fmt: skip
     # the broker's fault for certifications, as jobs and fleets have it: every queued and
     # delivered piece gone; the sweep re-dispatches from the database, the document unchanged
-    from tests.helpers import require
+    from .helpers import private_redis
 
-    from .helpers import RedisProcess
-
-    redis_proc = RedisProcess()
-    require(redis_proc.binary is not None, "redis-server is not installed")
-    redis_proc.start()
+    redis_proc = private_redis()
     settings = dict(database_url=database_url, broker_url=redis_proc.url,
                     queue_prefix=queue_prefix, **FAST)  # fmt: skip
     worker = Worker(service_env(**settings))

@@ -168,13 +168,9 @@ def test_celery_fleet_survives_a_killed_worker_and_equals_the_library(
 
 def test_a_fleet_survives_redis_restarted_empty_mid_fleet(database_url, queue_prefix, fleet_csv,
                                                           library):  # fmt: skip
-    from tests.helpers import require
+    from .helpers import private_redis
 
-    from .helpers import RedisProcess
-
-    redis_proc = RedisProcess()
-    require(redis_proc.binary is not None, "redis-server is not installed")
-    redis_proc.start()
+    redis_proc = private_redis()
     settings = dict(database_url=database_url, broker_url=redis_proc.url,
                     queue_prefix=queue_prefix, **FAST)  # fmt: skip
     worker = Worker(service_env(**settings))
@@ -204,13 +200,9 @@ def test_a_fleet_survives_postgresql_refusing_connections_mid_fleet(pg_database,
                                                                     library):  # fmt: skip
     # the database's fault for fleets, as jobs and certifications have it: every process
     # reaches PostgreSQL through a proxy that is cut for longer than the retries last
-    from sqlalchemy.engine import make_url
+    from .helpers import proxied_database
 
-    from .helpers import TcpProxy
-
-    real = make_url(pg_database)
-    proxy = TcpProxy(real.host or "127.0.0.1", real.port or 5432).restore()
-    through = real.set(host="127.0.0.1", port=proxy.port).render_as_string(hide_password=False)
+    proxy, through = proxied_database(pg_database)
     settings = dict(database_url=through, broker_url=redis_server, queue_prefix=queue_prefix,
                     outage_tolerance=2.0, retry_backoff_max=1.0, **FAST)  # fmt: skip
     with TestClient(create_app(Settings(**settings), migrate=True)) as c:

@@ -9,7 +9,6 @@ from datetime import timedelta
 
 from fastapi.testclient import TestClient
 from sqlalchemy import select
-from sqlalchemy.engine import make_url
 from sqlalchemy.exc import OperationalError
 
 from pidpole.api.main import create_app
@@ -21,9 +20,8 @@ from pidpole.services.settings import Settings
 from pidpole.services.units import Unit
 from pidpole_core import design, test_bench
 from pidpole_core.serialize import jsonable
-from tests.helpers import require
 
-from ..helpers import RedisProcess, TcpProxy, Worker, service_env, wait_finished
+from ..helpers import Worker, private_redis, proxied_database, service_env, wait_finished
 
 G9 = {"plant": {"name": "G9"}, "seed": 3, "preset": "published"}
 FAST = dict(sweep_interval=0.5, heartbeat_interval=0.5, heartbeat_timeout=4.0)
@@ -152,9 +150,7 @@ def wait_progress(client, jid, fraction, timeout=90):
 
 
 def test_redis_restarted_without_persistence_mid_job_loses_no_job(database_url, queue_prefix):
-    redis_proc = RedisProcess()
-    require(redis_proc.binary is not None, "redis-server is not installed")
-    redis_proc.start()
+    redis_proc = private_redis()
     settings = celery_settings(database_url, redis_proc.url, queue_prefix)
     worker = Worker(service_env(**settings))
     try:
@@ -208,9 +204,7 @@ def test_a_killed_worker_is_found_by_its_heartbeat_not_the_visibility_timeout(
 def test_postgresql_refusing_connections_longer_than_the_retries(
     pg_database, redis_server, queue_prefix
 ):
-    real = make_url(pg_database)
-    proxy = TcpProxy(real.host or "127.0.0.1", real.port or 5432).restore()
-    through = real.set(host="127.0.0.1", port=proxy.port).render_as_string(hide_password=False)
+    proxy, through = proxied_database(pg_database)
     # every process of the service reaches the database through the proxy; retries give up
     # after 2 s, long before the outage ends
     settings = celery_settings(through, redis_server, queue_prefix, outage_tolerance=2.0,
