@@ -17,6 +17,18 @@ def median_time(fn, repeats: int) -> float:
     return statistics.median(times)
 
 
+def interleaved_times(fns: dict, repeats: int) -> dict[str, list[float]]:
+    """Wall times of ``repeats`` rounds, each calling every function of ``fns`` once in turn:
+    a ratio of two of them, taken round by round, does not drift with the machine's load."""
+    times: dict[str, list[float]] = {name: [] for name in fns}
+    for _ in range(max(1, repeats)):
+        for name, fn in fns.items():
+            t0 = time.perf_counter()
+            fn()
+            times[name].append(time.perf_counter() - t0)
+    return times
+
+
 def percentile(values, q: float) -> float:
     """The ``q`` quantile of ``values`` (nearest rank)."""
     values = sorted(values)

@@ -32,6 +32,7 @@ import os
 import resource
 import subprocess
 import sys
+from collections.abc import Callable
 
 # one core, as the target says; must be set before numpy loads its BLAS
 os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -39,7 +40,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("MKL_NUM_THREADS", "1")
 
 import numpy as np
-from _timing import median_time
+from _timing import interleaved_times, median_time
 
 from pidpole_core import PRESETS, DesignConfig, gains, test_bench
 from pidpole_core.analysis.loop import loop_polynomial
@@ -96,20 +97,28 @@ def _peak_memory(samples: int, plant: str) -> dict:
     return doc
 
 
-def _kernel_alone(config: DesignConfig) -> object:
-    """The compiled gains and Routh test of every design on samples drawn beforehand."""
+def _kernel_alone(config: DesignConfig) -> Callable[[], None]:
+    """The compiled gains and Routh test of every design on samples drawn beforehand, into
+    output arrays allocated once (``compiled.block_stability``'s kernels without its fresh
+    arrays, whose page faults would depend on the allocator's state: the kernel's best case)."""
     loop = _monic(loop_polynomial(config.plant, config.pade_order))
     specs = [
         np.ascontiguousarray(block_samples(config.space, config.seed, b, config.samples))
         for b in range(n_blocks(config.samples))
     ]
+    module = compiled._module(config.pade_order, config.pade_order)
+    kernels = [getattr(module, f"stability_{pt}") for pt in config.pole_types]
+    n, c = specs[0].shape[1], len(config.kp_from)
+    stable, Kp, Ki, Kd = np.empty((c, n), bool), np.empty((c, n)), np.empty(n), np.empty(n)
+    scratch = compiled._scratch(loop, n)
+    stacked, lead = compiled._stack(loop), float(loop.leading)
+    codes, lsq = compiled._codes(config.kp_from), compiled._lsq_scale(loop)
 
     def run() -> None:
         for x in specs:
-            for pt in config.pole_types:
-                compiled.block_stability(
-                    loop, loop, config.pade_order, config.pade_order, pt, x, config.kp_from
-                )
+            for kernel in kernels:
+                kernel(x, 0, x.shape[1], stacked, stacked, lead, codes, lsq, stable, Kp, Ki, Kd,
+                       scratch)  # fmt: skip
 
     return run
 
@@ -176,9 +185,17 @@ def main(argv=None) -> int:
         for k in config.designs
     )
     t_numpy = median_time(lambda: sample_shard(config, 0, blocks, kernel="numpy"), args.repeats)
-    t_pipe = median_time(lambda: sample_shard(config, 0, blocks, kernel="numba"), args.repeats)
     kernel_alone = _kernel_alone(config)
-    t_kernel = median_time(kernel_alone, args.repeats)
+    kernel_alone()
+    # the stage and the kernel alone in turn, and their ratio round by round (the ratio is
+    # the target's figure: interleaved, it does not drift with the machine's load)
+    rounds = interleaved_times(
+        {"stage": lambda: sample_shard(config, 0, blocks, kernel="numba"), "kernel": kernel_alone},
+        max(args.repeats, 3) * 3,
+    )
+    t_pipe, t_kernel = float(np.median(rounds["stage"])), float(np.median(rounds["kernel"]))
+    ratios = np.divide(rounds["stage"], rounds["kernel"])
+    ratio, ratio_lo, ratio_hi = (float(v) for v in np.percentile(ratios, [50, 10, 90]))
     t_cli = _cli_sampling(args.samples, args.plant, 3)
     t_threads = median_time(
         lambda: sample_shard(config, 0, blocks, kernel="numba", threads=args.threads),
@@ -204,7 +221,8 @@ def main(argv=None) -> int:
         "plant": args.plant,
         "pipeline_s": t_pipe,
         "kernel_alone_s": t_kernel,
-        "stage_over_kernel": t_pipe / t_kernel,
+        "stage_over_kernel": ratio,
+        "stage_over_kernel_p10_p90": [ratio_lo, ratio_hi],
         "cli_sampling_cpu_s": t_cli,
         "cli_over_stage": t_cli / t_pipe,
         "numpy_path_s": t_numpy,
@@ -239,8 +257,9 @@ def main(argv=None) -> int:
         f"({report['ns_per_polynomial']:.1f} ns per polynomial)"
     )
     print(
-        f"  compiled kernel alone    {t_kernel:8.3f} s   stage / kernel alone "
-        f"{report['stage_over_kernel']:.2f}x (target <= 1.15x)"
+        f"  compiled kernel alone    {t_kernel:8.3f} s   stage / kernel alone {ratio:.2f}x "
+        f"(target <= 1.15x; median of {len(ratios)} interleaved rounds, p10-p90 "
+        f"{ratio_lo:.2f}-{ratio_hi:.2f}x)"
     )
     print(
         f"  'pidpole design' in a fresh process: sampling_cpu_s {t_cli:.3f} s, "

@@ -64,12 +64,17 @@ class CeleryDispatcher(BaseDispatcher):
 
     def _send(self, unit: Unit, task_id: str) -> None:
         queue = self.queue_of(unit)
+        args = (unit.kind, unit.owner_id, unit.index)
         self.app.send_task(
             RUN_UNIT_TASK,
-            args=(unit.kind, unit.owner_id, unit.index),
+            args=args,
             queue=queue,
             routing_key=queue,
             task_id=task_id,
+            # what Celery's saferepr writes for these short arguments, without its cost (a
+            # sixth of a publish)
+            argsrepr=repr(args),
+            kwargsrepr="{}",
             **self._publish,
         )
 

@@ -23,12 +23,14 @@ __all__ = [
     "DesignSpace",
     "block_range",
     "block_samples",
+    "block_streams",
     "block_uniforms",
     "n_blocks",
     "split_blocks",
 ]
 
 #: Samples per seeded block. Part of the reproducibility contract: changing it changes results.
+#: A sample's position in its block fits in 16 bits (how sparse blocks are kept and stored).
 BLOCK_SIZE = 65536
 
 
@@ -149,6 +151,48 @@ def block_uniforms(seed: int, block: int, out: np.ndarray) -> np.ndarray:
     rng = np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(int(block),)))
     rng.random(out=out)
     return out
+
+
+#: numpy's PCG64: state <- MULTIPLIER state + increment (mod 2^128), then a draw of the new
+#: state (XSL-RR output, the top 53 bits over 2^53); numpy/random/src/pcg64/pcg64.h
+_PCG64_MULTIPLIER = 0x2360ED051FC65DA44385DF649FCCF645
+_MASK64, _MASK128 = (1 << 64) - 1, (1 << 128) - 1
+_STEPS3_MULTIPLIER = _PCG64_MULTIPLIER**3 & _MASK128
+_STEPS3_SUM = (_PCG64_MULTIPLIER**2 + _PCG64_MULTIPLIER + 1) & _MASK128
+
+
+def block_streams(seed: int, block: int) -> tuple[np.ndarray, np.ndarray]:
+    """Block ``block``'s PCG64 generator (:func:`block_uniforms`) as three interleaved streams,
+    one per coordinate: ``(states, jump)``, ``states[k]`` the (high, low) 64-bit halves of the
+    generator's state that gives draw ``k`` (sample 0's coordinate ``k``), ``jump`` the
+    (high, low) halves of the multiplier and increment of three steps at once. Stream ``k``
+    stepped by ``jump`` gives draws ``k, k + 3, k + 6, ...``: the same numbers as the
+    generator, with three independent recurrences a processor can overlap (the compiled
+    stage's draws).
+
+    Examples
+    --------
+    >>> states, jump = block_streams(1, 0)
+    >>> s = (int(states[0, 0]) << 64) | int(states[0, 1])
+    >>> (_xsl_rr(s) >> 11) / 2**53 == float(block_uniforms(1, 0, np.empty((1, 3)))[0, 0])
+    True
+    """
+    bits = np.random.PCG64(np.random.SeedSequence(int(seed), spawn_key=(int(block),)))
+    state = bits.state["state"]
+    s, inc = int(state["state"]), int(state["inc"])
+    rows = []
+    for _ in range(3):
+        s = (_PCG64_MULTIPLIER * s + inc) & _MASK128
+        rows.append((s >> 64, s & _MASK64))
+    add = (_STEPS3_SUM * inc) & _MASK128  # x -> a x + c three times: a^3 x + (a^2 + a + 1) c
+    jump = (_STEPS3_MULTIPLIER >> 64, _STEPS3_MULTIPLIER & _MASK64, add >> 64, add & _MASK64)
+    return np.array(rows, dtype=np.uint64), np.array(jump, dtype=np.uint64)
+
+
+def _xsl_rr(state: int) -> int:
+    """PCG64's output of a 128-bit state: high ^ low rotated right by the top 6 bits."""
+    v, r = ((state >> 64) ^ state) & _MASK64, state >> 122
+    return ((v >> r) | (v << (64 - r))) & _MASK64
 
 
 def split_blocks(samples: int, shards: int) -> list[tuple[int, int]]:

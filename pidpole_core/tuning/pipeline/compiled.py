@@ -32,7 +32,8 @@ from typing import Any
 import numpy as np
 
 from ..._types import FloatArray
-from ..sampling import block_uniforms
+from ..matching import POLE_TYPES as _POLE_TYPES
+from ..sampling import block_streams
 from .codegen import kernel_source
 
 __all__ = [
@@ -180,13 +181,14 @@ def block_stability(
 
 
 class BlockStage:
-    """The compiled stage of one shard, per block: the uniform draws scaled to the box, then
-    per pole type the generated ``stage_<pole type>``: the stability kernel on sub-blocks of
+    """The compiled stage of one shard, per block: the block's PCG64 draws stepped in compiled
+    code and scaled to the box (:meth:`draw`), then per pole type the generated
+    ``stage_<pole type>`` (:meth:`run`): the stability kernel on sub-blocks of
     :data:`SUB_BLOCK` samples, each reduced while its results are in cache (stable counts,
     positions, packed masks, numpy's pairwise sums of the stable gains per chunk; see
     :mod:`~pidpole_core.tuning.pipeline.codegen`). Every array it works in is a buffer its
-    thread keeps (fresh pages cost as much as the arithmetic); Python touches the small
-    results only.
+    thread keeps from one stage to the next (fresh pages cost as much as the arithmetic);
+    Python touches the small results only.
 
     ``loop`` and ``check`` are monic; ``lows`` and ``widths`` the box; ``kp_from`` the Kp
     candidates; ``chunk`` the samples whose stable gains are summed together (the numpy
@@ -205,6 +207,7 @@ class BlockStage:
         chunk: int,
     ) -> None:
         self._module = _module(order, check_order)
+        self._stages = {pt: getattr(self._module, f"stage_{pt}") for pt in _POLE_TYPES}
         self._loop, self._check = _stack(loop), _stack(check)
         self._lead, self._lsq = float(loop.leading), _lsq_scale(loop)
         self._lows = np.ascontiguousarray(lows, dtype=float)
@@ -215,15 +218,17 @@ class BlockStage:
         self._sub = min(SUB_BLOCK, self._chunk)
         if self._chunk % self._sub or self._sub % 8:
             raise ValueError(f"chunk must be a multiple of {SUB_BLOCK} or of 8 below, got {chunk}")
-        self._local = threading.local()
 
     def _buffers(self, n: int) -> _Buffers:
-        held: _Buffers | None = getattr(self._local, "buffers", None)
-        if held is None or held.draws.shape[0] < n:  # the first block is the largest
+        held: _Buffers | None = getattr(_THREAD, "buffers", None)
+        shape = (self._codes.size, self._rows, self._sub, self._chunk)
+        # kept by the thread across stages (a worker's next shard, a process's next design):
+        # the first block is the largest
+        if held is None or held.shape != shape or held.specs.shape[1] < n:
             c, sub = self._codes.size, self._sub
             stable = np.empty((c, sub), dtype=bool)
             held = _Buffers(
-                draws=np.empty((n, 3)),
+                shape=shape,
                 specs=np.empty((3, n)),
                 stable=stable,
                 words=stable.view(np.uint64),
@@ -231,51 +236,60 @@ class BlockStage:
                 Ki=np.empty(sub),
                 Kd=np.empty(sub),
                 residuals=np.empty((self._rows, sub)),
-                positions=np.empty((c, n), dtype=np.int64),
+                positions=np.empty((c, n), dtype=np.uint16),  # a block's: < 2^16
                 gather=np.empty((c, 3, self._chunk)),
             )
-            self._local.buffers = held
+            _THREAD.buffers = held
         return held
 
-    def draw(self, seed: int, block: int, n: int) -> FloatArray:
-        """The ``n`` samples of ``block`` (3, n) in this thread's buffer, as
+    def draw(self, streams: tuple[np.ndarray, np.ndarray], n: int) -> FloatArray:
+        """The first ``n`` samples (3, n) of the block whose generator is ``streams``
+        (:func:`~pidpole_core.tuning.sampling.block_streams`) in this thread's buffer, as
         :func:`~pidpole_core.tuning.sampling.block_samples` draws them."""
+        if n < 0:
+            raise ValueError(f"a block has n >= 0 samples, got {n}")
         held = self._buffers(n)
-        # C-contiguous views of the buffers (a [:, :n] slice is not: a second compilation)
-        u, specs = held.draws[:n], held.specs.reshape(-1)[: 3 * n].reshape(3, n)
-        self._module.scale_block(block_uniforms(seed, block, u), self._lows, self._widths, specs)
+        # a C-contiguous view of the buffer (a [:, :n] slice is not: a second compilation)
+        specs = held.specs.reshape(-1)[: 3 * n].reshape(3, n)
+        self._module.draw_block(streams[0], streams[1], self._lows, self._widths, specs)
         return specs
 
     def run(
-        self, pole_type: str, specs: FloatArray
-    ) -> tuple[np.ndarray, FloatArray, np.ndarray, np.ndarray]:
-        """``(counts, sums, packed, positions)`` of the samples ``specs`` (:meth:`draw`) per Kp
-        candidate ``c``: ``sums[c]`` (``Kp, Ki, Kd``), ``packed[c]`` (numpy.packbits of the
-        stable mask), and the first ``counts[c]`` of ``positions[c]``, a view of this thread's
-        buffer (valid until its next call; the others are the caller's)."""
-        n = specs.shape[1]
-        b = self._buffers(n)
-        c = self._codes.size
-        counts, sums = np.empty(c, dtype=np.int64), np.empty((c, 3))
-        packed = np.empty((c, (n + 7) // 8), dtype=np.uint8)
-        getattr(self._module, f"stage_{pole_type}")(
+        self,
+        pole_type: str,
+        specs: FloatArray,
+        counts: np.ndarray,
+        sums: FloatArray,
+        packed: np.ndarray,
+    ) -> np.ndarray:
+        """The samples ``specs`` (:meth:`draw`) through one pole type's stage, into the
+        caller's C-contiguous arrays, per Kp candidate ``c``: ``counts[c]`` stable samples,
+        ``sums[c]`` (``Kp, Ki, Kd``) of their gains, ``packed[c]`` numpy.packbits of the stable
+        mask in its first ``ceil(n / 8)`` bytes. Returns the positions: the first ``counts[c]``
+        of row ``c`` are the stable samples' (a view of this thread's buffer, valid until the
+        thread runs a stage again)."""
+        b = self._buffers(specs.shape[1])
+        self._stages[pole_type](
             specs, self._loop, self._check, self._lead, self._codes, self._lsq, b.stable, b.words,
             b.Kp, b.Ki, b.Kd, b.residuals, self._chunk, counts, sums, b.positions, b.gather,
             packed,
         )  # fmt: skip
-        return counts, sums, packed, b.positions
+        return b.positions
 
 
 #: samples the stage's stability kernel runs at once: its outputs (``Kp`` of every
 #: candidate, the residuals, the flags; ~150 kB) stay in cache for the reduction after it
 SUB_BLOCK = 4096
+#: each thread's :class:`_Buffers`, for the stages it runs one after the other
+_THREAD = threading.local()
 
 
 @dataclass(frozen=True)
 class _Buffers:
-    """A thread's working arrays for blocks of up to ``len(draws)`` samples."""
+    """A thread's working arrays for blocks of up to ``specs.shape[1]`` samples of stages of
+    ``shape`` (Kp candidates, residual rows, sub-block, chunk)."""
 
-    draws: FloatArray
+    shape: tuple[int, int, int, int]
     specs: FloatArray
     stable: np.ndarray
     words: np.ndarray
@@ -306,7 +320,8 @@ def warm_up(order: int = 3) -> None:
     monic = type(loop)(loop.order, loop.A / lead, loop.Bp / lead, loop.Bi / lead, loop.Bd / lead)
     specs = np.ones((3, 1))
     stage = BlockStage(monic, monic, order, order, np.zeros(3), np.ones(3), ("s1",), 8)
+    counts, sums, packed = np.empty(1, np.int64), np.empty((1, 3)), np.empty((1, 1), np.uint8)
     for pt in POLE_TYPES:
         block_stability(monic, monic, order, order, pt, specs, ("s1",))
         block_gains(monic, order, pt, specs, ("s1",))
-        stage.run(pt, stage.draw(0, 0, 1))
+        stage.run(pt, stage.draw(block_streams(0, 0), 1), counts, sums, packed)

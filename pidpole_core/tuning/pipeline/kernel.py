@@ -16,6 +16,7 @@ import threading
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -25,7 +26,7 @@ from ...analysis.loop import LoopPolynomial, loop_polynomial
 from ...analysis.stability import _routh_columns
 from ...exceptions import OptionError
 from ..matching import _apply_printed, _desired_columns, _solve_columns
-from ..sampling import block_range, block_samples
+from ..sampling import block_range, block_samples, block_streams
 from ..targets import within_targets
 from . import compiled
 from .config import DesignConfig
@@ -143,18 +144,66 @@ def resolve_kernel(config: DesignConfig, kernel: str = "auto", blocks: int | Non
 _BlockResult = dict[DesignKey, tuple[int, FloatArray, ByteArray, IntArray | None]]
 
 
-def _compiled_block(config: DesignConfig, stage: compiled.BlockStage, block: int) -> _BlockResult:
-    """One block by the compiled stage: draws, stability and reduction in compiled code."""
-    start, stop = block_range(config.samples, block)
-    specs = stage.draw(config.seed, block, stop - start)
-    out: _BlockResult = {}
-    for pt in config.pole_types:
-        counts, sums, packed, pos = stage.run(pt, specs)
-        for c, kf in enumerate(config.kp_from):
-            n = int(counts[c])
-            sparse = 0 < n and _is_sparse(n, stop - start)
-            out[pt, kf] = (n, sums[c], packed[c], pos[c, :n].copy() if sparse else None)
-    return out
+@dataclass
+class _StageOut:
+    """The compiled stage's results of a shard's blocks, written in place block by block
+    (Python right after a kernel runs on cold caches, and every fresh array costs its page
+    faults: the outputs are allocated once and read into designs at the end): per block,
+    pole type and Kp candidate the stable count, gain sums and packed mask, and the stable
+    positions of the block's sparse designs (a copy per block and pole type)."""
+
+    sizes: list[int]
+    counts: IntArray
+    sums: FloatArray
+    packed: ByteArray
+    positions: dict[tuple[int, int], IntArray]
+
+    @classmethod
+    def empty(cls, config: DesignConfig, blocks: range) -> _StageOut:
+        ranges = (block_range(config.samples, b) for b in blocks)
+        sizes = [max(stop - start, 0) for start, stop in ranges]  # a block past them is empty
+        shape = (len(blocks), len(config.pole_types), len(config.kp_from))
+        width = (max(sizes, default=0) + 7) // 8
+        return cls(sizes, np.empty(shape, np.int64), np.empty((*shape, 3)),
+                   np.empty((*shape, width), np.uint8), {})  # fmt: skip
+
+    def run(
+        self, config: DesignConfig, stage: compiled.BlockStage, i: int, block: int,
+        streams: tuple[np.ndarray, np.ndarray],
+    ) -> None:  # fmt: skip
+        """Block ``block``, the ``i``-th, through the stage: its draws (``streams``:
+        :func:`~pidpole_core.tuning.sampling.block_streams`), stability and reduction."""
+        size = self.sizes[i]
+        specs = stage.draw(streams, size)
+        for p, pt in enumerate(config.pole_types):
+            pos = stage.run(pt, specs, self.counts[i, p], self.sums[i, p], self.packed[i, p])
+            keep = max((n for n in self.counts[i, p].tolist() if _is_sparse(n, size)), default=0)
+            if keep:
+                self.positions[i, p] = pos[:, :keep].copy()
+
+    def designs(
+        self, config: DesignConfig
+    ) -> tuple[
+        dict[DesignKey, IntArray],
+        dict[DesignKey, FloatArray],
+        dict[DesignKey, list[ByteArray]],
+        dict[DesignKey, list[IntArray | None]],
+    ]:
+        """Per design: the blocks' counts, gain sums, packed masks and sparse positions."""
+        counts, sums, masks, positions = {}, {}, {}, {}
+        widths = [(n + 7) // 8 for n in self.sizes]
+        for p, pt in enumerate(config.pole_types):
+            for c, kf in enumerate(config.kp_from):
+                key = (pt, kf)
+                counts[key] = self.counts[:, p, c].copy()
+                sums[key] = self.sums[:, p, c].copy()
+                masks[key] = [self.packed[i, p, c, :w] for i, w in enumerate(widths)]
+                at: list[IntArray | None] = []
+                for i, (n, size) in enumerate(zip(counts[key].tolist(), self.sizes, strict=True)):
+                    at.append(self.positions[i, p][c, :n] if 0 < n and _is_sparse(n, size)
+                              else None)  # fmt: skip
+                positions[key] = at
+        return counts, sums, masks, positions
 
 
 def _sample_block(
@@ -231,31 +280,41 @@ def sample_shard(
         stage = compiled.BlockStage(loop, check, config.pade_order, order, box.lows, box.widths,
                                     config.kp_from, _CHUNK)  # fmt: skip
     blocks = range(first_block, last_block)
+    # the blocks' generators at once: seeding after a block's kernel runs on cold caches
+    streams = {b: block_streams(config.seed, b) for b in blocks} if stage is not None else {}
     cpu = [time.thread_time() - t0]  # loading the compiled code is part of the sampling
     lock = threading.Lock()
 
-    def one(block: int) -> _BlockResult:
+    staged = _StageOut.empty(config, blocks) if stage is not None else None
+
+    def one(i: int) -> _BlockResult | None:
+        block = first_block + i
         t0 = time.thread_time()
-        if stage is not None:
-            out = _compiled_block(config, stage, block)
+        result = None
+        if stage is not None and staged is not None:
+            staged.run(config, stage, i, block, streams[block])
         else:
-            out = _sample_block(config, loop, check, block, kernel)
+            result = _sample_block(config, loop, check, block, kernel)
         with lock:
             cpu[0] += time.thread_time() - t0
             if progress is not None:
                 progress(1)
-        return out
+        return result
 
     if int(threads) == 1 or len(blocks) < 2:
-        results = [one(b) for b in blocks]
+        done = [one(i) for i in range(len(blocks))]
     else:
         with ThreadPoolExecutor(max_workers=int(threads)) as pool:
-            results = list(pool.map(one, blocks))
+            done = list(pool.map(one, range(len(blocks))))
+    if staged is not None:
+        counts, sums, masks, positions = staged.designs(config)
+        return ShardResult(first_block, last_block, counts, sums, masks, cpu[0], positions)
+    results = [r for r in done if r is not None]
     nb = len(blocks)
     counts = {key: np.zeros(nb, np.int64) for key in config.designs}
     sums = {key: np.zeros((nb, 3)) for key in config.designs}
-    masks: dict[DesignKey, list[ByteArray]] = {key: [] for key in config.designs}
-    positions: dict[DesignKey, list[IntArray | None]] = {key: [] for key in config.designs}
+    masks = {key: [] for key in config.designs}
+    positions = {key: [] for key in config.designs}
     for i, result in enumerate(results):
         for key, (count, block_sums, packed, at) in result.items():
             counts[key][i] = count

@@ -16,7 +16,14 @@ from pidpole_core.tuning.pipeline import design_config, sample_shard, stable_poi
 from pidpole_core.tuning.pipeline import kernel as kernel_module
 from pidpole_core.tuning.pipeline.compiled import _module, block_gains, cache_dir
 from pidpole_core.tuning.pipeline.kernel import _design_gains, _monic, resolve_kernel
-from pidpole_core.tuning.sampling import BLOCK_SIZE, DesignSpace, block_samples, n_blocks
+from pidpole_core.tuning.sampling import (
+    BLOCK_SIZE,
+    DesignSpace,
+    block_samples,
+    block_streams,
+    block_uniforms,
+    n_blocks,
+)
 
 
 def same_shards(a, b, designs) -> None:
@@ -113,6 +120,27 @@ def test_the_compiled_sums_are_numpys_pairwise_sums(n, scale, seed):
         assert 0.0 + mod._pairwise(a, 5, n - 10) == a[5 : n - 5].sum()
 
 
+@settings(max_examples=40, deadline=None, suppress_health_check=list(HealthCheck))
+@given(
+    space=boxes(),
+    seed=st.integers(0, 2**63),
+    block=st.integers(0, 2**20),
+    n=st.integers(0, 700) | st.just(BLOCK_SIZE),
+)
+def test_the_compiled_draws_are_numpys_generator(space, seed, block, n):
+    # the reference is numpy's PCG64 itself (Generator.random of the block's generator):
+    # the three streams of block_streams stepped in compiled code give its doubles, scaled
+    # to the box as block_samples scales them
+    out = np.full((3, n), np.nan)
+    states, jump = block_streams(seed, block)
+    _module(3, 3).draw_block(states, jump, space.lows, space.widths, out)
+    assert np.array_equal(out, block_samples(space, seed, block, block * BLOCK_SIZE + n))
+    rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(block,)))
+    u = rng.random(3 * n).reshape(n, 3)
+    assert np.array_equal(u, block_uniforms(seed, block, np.empty((n, 3))))
+    assert np.array_equal(out, space.lows[:, None] + space.widths[:, None] * u.T)
+
+
 def test_the_compiled_stage_is_the_chunked_path_on_a_partial_and_sparse_block():
     # a last block of 8k + 3 samples (padding bits, the words beyond it in a reused buffer
     # from a larger block) and a plant where most designs keep < 1/16 of the samples (sparse
@@ -134,12 +162,12 @@ def test_the_compiled_stage_is_the_chunked_path_on_a_partial_and_sparse_block():
 def test_a_short_last_block_and_an_empty_one_need_no_second_compilation():
     # a thread's buffers from a full block, then the short last block: its samples are a
     # C-contiguous view, so each compiled function keeps one version; a block past the
-    # samples is empty on either path
+    # samples is empty on either path, also in the larger buffers the thread kept
     cfg = design_config(test_bench()["G5"], BLOCK_SIZE + 5, 3, preset="published")
     same_shards(sample_shard(cfg, 0, 2, kernel="numpy"), sample_shard(cfg, 0, 2, kernel="numba"),
                 cfg.designs)  # fmt: skip
     module = _module(cfg.pade_order, cfg.pade_order)
-    for name in ("scale_block", "stage_complex", "stage_real", "stage_mixed"):
+    for name in ("draw_block", "stage_complex", "stage_real", "stage_mixed"):
         assert len(getattr(module, name).signatures) == 1, name
     small = design_config(test_bench()["G5"], 10, 3, preset="published")
     same_shards(sample_shard(small, 0, 2, kernel="numpy"),

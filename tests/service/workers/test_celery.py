@@ -192,3 +192,30 @@ def test_worker_processes_run_blas_on_one_thread(monkeypatch):
                 os.environ[k] = v
     assert all(seen[k] == "1" for k in names)
     assert "--concurrency=1" in commands[0]
+
+
+def test_a_published_unit_is_the_message_celery_writes(redis_server, queue_prefix, sqlite_url):
+    # the reference is Celery's own: the arguments' saferepr (what send_task writes without
+    # the argsrepr the dispatcher gives it) and the body's arguments as the worker reads them
+    import base64
+    import json
+
+    import redis
+    from celery.utils.saferepr import saferepr
+
+    from pidpole.services.units import Unit
+    from pidpole.workers.dispatch import RUN_UNIT_TASK, CeleryDispatcher
+
+    settings = Settings(database_url=sqlite_url, broker_url=redis_server, queue_prefix=queue_prefix)
+    dispatcher = CeleryDispatcher(settings)
+    unit = Unit("shard", "0123456789abcdef", 3)
+    dispatcher._send(unit, "task-1")
+    raw = redis.Redis.from_url(redis_server).rpop(settings.sampling_queue)
+    assert isinstance(raw, bytes)
+    message = json.loads(raw)
+    headers = message["headers"]
+    assert headers["task"] == RUN_UNIT_TASK and headers["id"] == "task-1"
+    assert headers["argsrepr"] == saferepr(("shard", "0123456789abcdef", 3))
+    assert headers["kwargsrepr"] == saferepr({})
+    args, kwargs, _ = json.loads(base64.b64decode(message["body"]))
+    assert args == ["shard", "0123456789abcdef", 3] and kwargs == {}
