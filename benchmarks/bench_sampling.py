@@ -46,12 +46,13 @@ from pidpole_core import PRESETS, DesignConfig, gains, test_bench
 from pidpole_core.analysis.loop import loop_polynomial
 from pidpole_core.analysis.stability import eigen_stable, routh_hurwitz
 from pidpole_core.tuning.pipeline import compiled, sample_shard
+from pidpole_core.tuning.pipeline.compiled import SUB_BLOCK
 from pidpole_core.tuning.pipeline.kernel import _monic
 from pidpole_core.tuning.sampling import block_samples, n_blocks
 
 
 def _subset_polynomials(config: DesignConfig, n: int) -> np.ndarray:
-    m, zc, wc = block_samples(config.space, config.seed, 0, config.samples)[:, :n]
+    m, zc, wc = block_samples(config.box, config.seed, 0, config.samples)[:, :n]
     lp = loop_polynomial(config.plant, config.pade_order)
     polys = []
     for pt, kf in config.designs:
@@ -97,18 +98,20 @@ def _peak_memory(samples: int, plant: str) -> dict:
     return doc
 
 
-def _kernel_alone(config: DesignConfig) -> Callable[[], None]:
+def _kernel_alone(config: DesignConfig, sub: int | None = None) -> Callable[[], None]:
     """The compiled gains and Routh test of every design on samples drawn beforehand, into
     output arrays allocated once (``compiled.block_stability``'s kernels without its fresh
-    arrays, whose page faults would depend on the allocator's state: the kernel's best case)."""
+    arrays, whose page faults depend on the allocator's state): on whole blocks, as
+    ``block_stability`` calls them, or on ``sub``-sample pieces, as the stage does (their
+    outputs stay in cache)."""
     loop = _monic(loop_polynomial(config.plant, config.pade_order))
     specs = [
-        np.ascontiguousarray(block_samples(config.space, config.seed, b, config.samples))
+        np.ascontiguousarray(block_samples(config.box, config.seed, b, config.samples))
         for b in range(n_blocks(config.samples))
     ]
     module = compiled._module(config.pade_order, config.pade_order)
     kernels = [getattr(module, f"stability_{pt}") for pt in config.pole_types]
-    n, c = specs[0].shape[1], len(config.kp_from)
+    n, c = sub or specs[0].shape[1], len(config.kp_from)
     stable, Kp, Ki, Kd = np.empty((c, n), bool), np.empty((c, n)), np.empty(n), np.empty(n)
     scratch = compiled._scratch(loop, n)
     stacked, lead = compiled._stack(loop), float(loop.leading)
@@ -116,9 +119,11 @@ def _kernel_alone(config: DesignConfig) -> Callable[[], None]:
 
     def run() -> None:
         for x in specs:
+            size = x.shape[1]
             for kernel in kernels:
-                kernel(x, 0, x.shape[1], stacked, stacked, lead, codes, lsq, stable, Kp, Ki, Kd,
-                       scratch)  # fmt: skip
+                for s0 in range(0, size, n):
+                    kernel(x, s0, min(n, size - s0), stacked, stacked, lead, codes, lsq, stable,
+                           Kp, Ki, Kd, scratch)  # fmt: skip
 
     return run
 
@@ -185,17 +190,21 @@ def main(argv=None) -> int:
         for k in config.designs
     )
     t_numpy = median_time(lambda: sample_shard(config, 0, blocks, kernel="numpy"), args.repeats)
-    kernel_alone = _kernel_alone(config)
+    kernel_alone, kernel_pieces = _kernel_alone(config), _kernel_alone(config, SUB_BLOCK)
     kernel_alone()
+    kernel_pieces()
     # the stage and the kernel alone in turn, and their ratio round by round (the ratio is
     # the target's figure: interleaved, it does not drift with the machine's load)
     rounds = interleaved_times(
-        {"stage": lambda: sample_shard(config, 0, blocks, kernel="numba"), "kernel": kernel_alone},
+        {"stage": lambda: sample_shard(config, 0, blocks, kernel="numba"), "kernel": kernel_alone,
+         "pieces": kernel_pieces},
         max(args.repeats, 3) * 3,
-    )
+    )  # fmt: skip
     t_pipe, t_kernel = float(np.median(rounds["stage"])), float(np.median(rounds["kernel"]))
+    t_pieces = float(np.median(rounds["pieces"]))
     ratios = np.divide(rounds["stage"], rounds["kernel"])
     ratio, ratio_lo, ratio_hi = (float(v) for v in np.percentile(ratios, [50, 10, 90]))
+    over_pieces = float(np.median(np.divide(rounds["stage"], rounds["pieces"])))
     t_cli = _cli_sampling(args.samples, args.plant, 3)
     t_threads = median_time(
         lambda: sample_shard(config, 0, blocks, kernel="numba", threads=args.threads),
@@ -223,6 +232,8 @@ def main(argv=None) -> int:
         "kernel_alone_s": t_kernel,
         "stage_over_kernel": ratio,
         "stage_over_kernel_p10_p90": [ratio_lo, ratio_hi],
+        "kernel_in_sub_blocks_s": t_pieces,
+        "stage_over_kernel_in_sub_blocks": over_pieces,
         "cli_sampling_cpu_s": t_cli,
         "cli_over_stage": t_cli / t_pipe,
         "numpy_path_s": t_numpy,
@@ -260,6 +271,10 @@ def main(argv=None) -> int:
         f"  compiled kernel alone    {t_kernel:8.3f} s   stage / kernel alone {ratio:.2f}x "
         f"(target <= 1.15x; median of {len(ratios)} interleaved rounds, p10-p90 "
         f"{ratio_lo:.2f}-{ratio_hi:.2f}x)"
+    )
+    print(
+        f"  the kernel on {SUB_BLOCK}-sample pieces, as the stage runs it  {t_pieces:.3f} s   "
+        f"stage / it {over_pieces:.2f}x"
     )
     print(
         f"  'pidpole design' in a fresh process: sampling_cpu_s {t_cli:.3f} s, "

@@ -11,13 +11,17 @@ or held by a dead worker.
 
 from __future__ import annotations
 
+import contextlib
 import logging
+import os
 import random
+import signal
+import threading
 import time
 from typing import Any, ClassVar
 
 from celery import Celery, bootsteps
-from celery.signals import worker_process_init
+from celery.signals import worker_init, worker_process_init
 from kombu import Exchange, Queue
 from kombu.exceptions import OperationalError as BrokerError
 
@@ -141,6 +145,47 @@ def make_celery(settings: Settings) -> Celery:
 
     app.steps["worker"].add(RecoveryStep)
     return app
+
+
+#: seconds a worker may take to shut down after an unrecoverable error before it is ended
+UNRECOVERABLE_GRACE = 15.0
+
+
+class _EndAfterUnrecoverable(logging.Handler):
+    """Ends the worker's main process :data:`UNRECOVERABLE_GRACE` seconds after Celery logs
+    an "Unrecoverable error" unless it has exited by then. kombu can raise one when the broker
+    drops the connection while the worker restores messages (a Redis restart); Celery then
+    shuts down warmly, and that shutdown can wait forever on the broker (seen in CI: a worker
+    stuck for minutes, consuming nothing). Ended with status 1, ``pidpole worker`` starts it
+    again; the tasks it held come back as a killed worker's do (late acknowledgement, the
+    recovery sweep)."""
+
+    def __init__(self, grace: float) -> None:
+        super().__init__(logging.CRITICAL)
+        self.grace = grace
+        self._armed = False
+
+    def emit(self, record: logging.LogRecord) -> None:
+        if self._armed or not record.getMessage().startswith("Unrecoverable error"):
+            return
+        self._armed = True
+        threading.Thread(target=self._end_later, name="pidpole-end-worker", daemon=True).start()
+
+    def _end_later(self) -> None:
+        time.sleep(self.grace)
+        import billiard
+
+        log.critical("the worker did not shut down within %.0f s: ending it", self.grace)
+        for child in billiard.active_children():  # the pool processes, with their tasks
+            with contextlib.suppress(OSError):
+                os.kill(child.pid, signal.SIGKILL)
+        os._exit(1)
+
+
+@worker_init.connect
+def _watch_for_unrecoverable(**_kwargs) -> None:
+    # the worker's main process, before it starts
+    logging.getLogger("celery.worker").addHandler(_EndAfterUnrecoverable(UNRECOVERABLE_GRACE))
 
 
 @worker_process_init.connect

@@ -186,9 +186,9 @@ class BlockStage:
     ``stage_<pole type>`` (:meth:`run`): the stability kernel on sub-blocks of
     :data:`SUB_BLOCK` samples, each reduced while its results are in cache (stable counts,
     positions, packed masks, numpy's pairwise sums of the stable gains per chunk; see
-    :mod:`~pidpole_core.tuning.pipeline.codegen`). Every array it works in is a buffer its
-    thread keeps from one stage to the next (fresh pages cost as much as the arithmetic);
-    Python touches the small results only.
+    :mod:`~pidpole_core.tuning.pipeline.codegen`) into the caller's arrays. The arrays it
+    works in are buffers each thread keeps from one block to the next (fresh pages cost as
+    much as the arithmetic); Python touches the small results only.
 
     ``loop`` and ``check`` are monic; ``lows`` and ``widths`` the box; ``kp_from`` the Kp
     candidates; ``chunk`` the samples whose stable gains are summed together (the numpy
@@ -218,17 +218,15 @@ class BlockStage:
         self._sub = min(SUB_BLOCK, self._chunk)
         if self._chunk % self._sub or self._sub % 8:
             raise ValueError(f"chunk must be a multiple of {SUB_BLOCK} or of 8 below, got {chunk}")
+        # each thread's working arrays, freed with the stage (a pool's idle threads keep none)
+        self._local = threading.local()
 
     def _buffers(self, n: int) -> _Buffers:
-        held: _Buffers | None = getattr(_THREAD, "buffers", None)
-        shape = (self._codes.size, self._rows, self._sub, self._chunk)
-        # kept by the thread across stages (a worker's next shard, a process's next design):
-        # the first block is the largest
-        if held is None or held.shape != shape or held.specs.shape[1] < n:
+        held: _Buffers | None = getattr(self._local, "buffers", None)
+        if held is None or held.specs.shape[1] < n:  # the first block is the largest
             c, sub = self._codes.size, self._sub
             stable = np.empty((c, sub), dtype=bool)
             held = _Buffers(
-                shape=shape,
                 specs=np.empty((3, n)),
                 stable=stable,
                 words=stable.view(np.uint64),
@@ -239,7 +237,7 @@ class BlockStage:
                 positions=np.empty((c, n), dtype=np.uint16),  # a block's: < 2^16
                 gather=np.empty((c, 3, self._chunk)),
             )
-            _THREAD.buffers = held
+            self._local.buffers = held
         return held
 
     def draw(self, streams: tuple[np.ndarray, np.ndarray], n: int) -> FloatArray:
@@ -268,7 +266,17 @@ class BlockStage:
         mask in its first ``ceil(n / 8)`` bytes. Returns the positions: the first ``counts[c]``
         of row ``c`` are the stable samples' (a view of this thread's buffer, valid until the
         thread runs a stage again)."""
-        b = self._buffers(specs.shape[1])
+        n, c = specs.shape[1], self._codes.size
+        # the compiled code writes them unchecked, and another layout compiles it again
+        if not (
+            counts.shape == (c,) and counts.dtype == np.int64 and sums.shape == (c, 3)
+            and sums.dtype == np.float64 and packed.ndim == 2 and packed.shape[0] == c
+            and packed.shape[1] >= (n + 7) // 8 and packed.dtype == np.uint8
+            and counts.flags.c_contiguous and sums.flags.c_contiguous
+            and packed.flags.c_contiguous
+        ):  # fmt: skip
+            raise ValueError(f"outputs for {c} Kp candidates and {n} samples expected")
+        b = self._buffers(n)
         self._stages[pole_type](
             specs, self._loop, self._check, self._lead, self._codes, self._lsq, b.stable, b.words,
             b.Kp, b.Ki, b.Kd, b.residuals, self._chunk, counts, sums, b.positions, b.gather,
@@ -280,16 +288,12 @@ class BlockStage:
 #: samples the stage's stability kernel runs at once: its outputs (``Kp`` of every
 #: candidate, the residuals, the flags; ~150 kB) stay in cache for the reduction after it
 SUB_BLOCK = 4096
-#: each thread's :class:`_Buffers`, for the stages it runs one after the other
-_THREAD = threading.local()
 
 
 @dataclass(frozen=True)
 class _Buffers:
-    """A thread's working arrays for blocks of up to ``specs.shape[1]`` samples of stages of
-    ``shape`` (Kp candidates, residual rows, sub-block, chunk)."""
+    """A thread's working arrays for blocks of up to ``specs.shape[1]`` samples."""
 
-    shape: tuple[int, int, int, int]
     specs: FloatArray
     stable: np.ndarray
     words: np.ndarray

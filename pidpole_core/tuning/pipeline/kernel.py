@@ -19,8 +19,9 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import NDArray
 
-from ..._types import BoolArray, ByteArray, DesignKey, FloatArray, IntArray
+from ..._types import AnyArray, BoolArray, ByteArray, DesignKey, FloatArray, IntArray
 from ...analysis.delay import exact_stable_params
 from ...analysis.loop import LoopPolynomial, loop_polynomial
 from ...analysis.stability import _routh_columns
@@ -141,7 +142,7 @@ def resolve_kernel(config: DesignConfig, kernel: str = "auto", blocks: int | Non
 
 #: one block's result per design: the stable count, the gain sums, the packed stable mask and
 #: the stable positions when the block is sparse (kept for storage)
-_BlockResult = dict[DesignKey, tuple[int, FloatArray, ByteArray, IntArray | None]]
+_BlockResult = dict[DesignKey, tuple[int, FloatArray, ByteArray, AnyArray | None]]
 
 
 @dataclass
@@ -156,7 +157,7 @@ class _StageOut:
     counts: IntArray
     sums: FloatArray
     packed: ByteArray
-    positions: dict[tuple[int, int], IntArray]
+    positions: dict[tuple[int, int], NDArray[np.uint16]]
 
     @classmethod
     def empty(cls, config: DesignConfig, blocks: range) -> _StageOut:
@@ -187,7 +188,7 @@ class _StageOut:
         dict[DesignKey, IntArray],
         dict[DesignKey, FloatArray],
         dict[DesignKey, list[ByteArray]],
-        dict[DesignKey, list[IntArray | None]],
+        dict[DesignKey, list[AnyArray | None]],
     ]:
         """Per design: the blocks' counts, gain sums, packed masks and sparse positions."""
         counts, sums, masks, positions = {}, {}, {}, {}
@@ -198,7 +199,7 @@ class _StageOut:
                 counts[key] = self.counts[:, p, c].copy()
                 sums[key] = self.sums[:, p, c].copy()
                 masks[key] = [self.packed[i, p, c, :w] for i, w in enumerate(widths)]
-                at: list[IntArray | None] = []
+                at: list[AnyArray | None] = []
                 for i, (n, size) in enumerate(zip(counts[key].tolist(), self.sizes, strict=True)):
                     at.append(self.positions[i, p][c, :n] if 0 < n and _is_sparse(n, size)
                               else None)  # fmt: skip

@@ -45,8 +45,9 @@ class ShardResult:
     block_sums: dict[DesignKey, FloatArray]
     masks: dict[DesignKey, list[ByteArray]]
     cpu_seconds: float = 0.0
-    #: stable positions of the sparse blocks, kept by :func:`sample_shard` for storage
-    positions: dict[DesignKey, list[IntArray | None]] = field(default_factory=dict, repr=False)
+    #: stable positions in their block of the sparse blocks (any integer type), kept by
+    #: :func:`sample_shard` for storage
+    positions: dict[DesignKey, list[AnyArray | None]] = field(default_factory=dict, repr=False)
 
     @property
     def counts(self) -> dict[DesignKey, int]:

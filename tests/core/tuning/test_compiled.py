@@ -14,7 +14,7 @@ from pidpole_core.analysis.loop import loop_polynomial
 from pidpole_core.tuning.matching import kp_expressions
 from pidpole_core.tuning.pipeline import design_config, sample_shard, stable_points
 from pidpole_core.tuning.pipeline import kernel as kernel_module
-from pidpole_core.tuning.pipeline.compiled import _module, block_gains, cache_dir
+from pidpole_core.tuning.pipeline.compiled import BlockStage, _module, block_gains, cache_dir
 from pidpole_core.tuning.pipeline.kernel import _design_gains, _monic, resolve_kernel
 from pidpole_core.tuning.sampling import (
     BLOCK_SIZE,
@@ -123,8 +123,8 @@ def test_the_compiled_sums_are_numpys_pairwise_sums(n, scale, seed):
 @settings(max_examples=40, deadline=None, suppress_health_check=list(HealthCheck))
 @given(
     space=boxes(),
-    seed=st.integers(0, 2**63),
-    block=st.integers(0, 2**20),
+    seed=st.integers(0, 2**63) | st.integers(2**64 - 2, 2**128),
+    block=st.integers(0, 2**20) | st.just(2**63),
     n=st.integers(0, 700) | st.just(BLOCK_SIZE),
 )
 def test_the_compiled_draws_are_numpys_generator(space, seed, block, n):
@@ -139,6 +139,25 @@ def test_the_compiled_draws_are_numpys_generator(space, seed, block, n):
     u = rng.random(3 * n).reshape(n, 3)
     assert np.array_equal(u, block_uniforms(seed, block, np.empty((n, 3))))
     assert np.array_equal(out, space.lows[:, None] + space.widths[:, None] * u.T)
+
+
+def test_the_stage_refuses_outputs_it_would_overrun():
+    # the compiled code writes the caller's arrays unchecked: a short or mistyped one is an
+    # error before it runs
+    loop = _monic(loop_polynomial(test_bench()["G5"], 3))
+    stage = BlockStage(loop, loop, 3, 3, np.zeros(3), np.ones(3), ("s1", "s2"), 4096)
+    specs = stage.draw(block_streams(1, 0), 100)
+    good = np.empty(2, np.int64), np.empty((2, 3)), np.empty((2, 13), np.uint8)
+    stage.run("real", specs, *good)
+    for bad in (
+        (np.empty(1, np.int64), good[1], good[2]),
+        (good[0], np.empty((2, 2)), good[2]),
+        (good[0], good[1], np.empty((2, 12), np.uint8)),
+        (good[0], good[1], np.empty((2, 13), np.int8)),
+        (good[0].astype(np.int32), good[1], good[2]),
+    ):
+        with pytest.raises(ValueError, match="outputs for 2 Kp candidates and 100 samples"):
+            stage.run("real", specs, *bad)
 
 
 def test_the_compiled_stage_is_the_chunked_path_on_a_partial_and_sparse_block():

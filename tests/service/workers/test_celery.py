@@ -219,3 +219,52 @@ def test_a_published_unit_is_the_message_celery_writes(redis_server, queue_prefi
     assert headers["kwargsrepr"] == saferepr({})
     args, kwargs, _ = json.loads(base64.b64decode(message["body"]))
     assert args == ["shard", "0123456789abcdef", 3] and kwargs == {}
+
+
+def test_a_worker_stuck_after_an_unrecoverable_error_is_ended():
+    # Celery's warm shutdown after an "Unrecoverable error" can wait forever on the broker
+    # (seen in CI after a Redis restart): the main process ends itself, its pool processes
+    # killed, with status 1 (which pidpole worker restarts), here with a pool process that
+    # would sleep for a minute and a shutdown that never comes
+    import logging
+    import subprocess
+    import sys
+
+    from celery.signals import worker_init
+
+    from pidpole.workers.celery_app import _EndAfterUnrecoverable
+
+    logger = logging.getLogger("celery.worker")
+    before = list(logger.handlers)
+    worker_init.send(sender=None)  # what a worker's main process does before it starts
+    try:
+        assert any(isinstance(h, _EndAfterUnrecoverable) for h in logger.handlers)
+    finally:
+        logger.handlers[:] = before
+    code = (
+        "import logging, time, billiard\n"
+        "from pidpole.workers.celery_app import _EndAfterUnrecoverable\n"
+        "child = billiard.Process(target=time.sleep, args=(60,)); child.start()\n"
+        "print(child.pid, flush=True)\n"
+        "logger = logging.getLogger('celery.worker')\n"
+        "logger.addHandler(_EndAfterUnrecoverable(1.0))\n"
+        "logger.critical('Unrecoverable error: %r', AttributeError('hostname'))\n"
+        "time.sleep(60)\n"
+    )
+    t0 = time.time()
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=50)  # fmt: skip
+    assert proc.returncode == 1, proc.stderr
+    assert time.time() - t0 < 30
+    child = int(proc.stdout.split()[0])
+    deadline = time.time() + 10
+    while time.time() < deadline:  # killed (a zombie of init at most)
+        try:
+            with open(f"/proc/{child}/stat") as f:
+                if f.read().split()[2] == "Z":
+                    break
+        except FileNotFoundError:
+            break
+        time.sleep(0.05)
+    else:
+        raise AssertionError(f"the pool process {child} outlived its worker")
