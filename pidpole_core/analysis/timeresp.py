@@ -109,39 +109,20 @@ def _exact_responses(
     A = np.array([[0.0, 1.0, 0.0], [-w * w, -2.0 * z * w, 0.0], [-1.0, 0.0, 0.0]])
     B = np.array([[0.0, 0.0], [K, 0.0], [0.0, 1.0]])  # columns: plant input, set-point
     phi, g1, g2 = _foh_matrices(A, B, h)
+    from .compiled import ANTI_WINDUP_CODES, exact_loop  # numba: loaded when first needed
+
     out = {}
     for case in ("setpoint", "disturbance"):
         r = 1.0 if case == "setpoint" else 0.0
         d = 0.0 if case == "setpoint" else 1.0
-        X = np.zeros(3)
-        y = np.empty(n_steps + 1)
-        u = np.empty(n_steps + 1)  # the actuator's output u(t_k+)
-        u_left = np.empty(n_steps + 1)  # u(t_k-): differs where the kick makes u jump
-        y[0], u[0] = 0.0, min(max(Kp * b * r, lo), hi)  # e(0+) = r, after the kick
-        u_left[0] = 0.0
-        for k in range(n_steps):
-            j = k - M  # the step [t_k, t_k+1] sees u over [t_j, t_j+1]
-            if j >= 0:
-                v0, v1 = u[j] + d, u_left[j + 1] + d
-            else:
-                v0 = v1 = 0.0
-            X = phi @ X + g1[:, 0] * v0 + g2[:, 0] * (v1 - v0) + g1[:, 1] * r
-            raw = Kp * (b * r - X[0]) + Ki * X[2] - Kd * X[1]
-            held = min(max(raw, lo), hi)
-            if held != raw and Ki != 0:  # the actuator saturates: keep the integrator in step
-                if anti_windup == "back-calculation":
-                    X[2] += h * (held - raw) / (Ki * Tt)
-                elif anti_windup == "conditional" and (r - X[0]) * (raw - held) * Ki > 0:
-                    X[2] -= h * (r - X[0])  # this step's integration drove it further out
-                raw = Kp * (b * r - X[0]) + Ki * X[2] - Kd * X[1]
-                held = min(max(raw, lo), hi)
-            u_left[k + 1] = held
-            if k + 1 == M and r and limits is None:
-                X[1] += (
-                    K * Kd * c * r
-                )  # the derivative kick, delayed (no limited actuator passes it)
-            y[k + 1] = X[0]
-            u[k + 1] = min(max(Kp * (b * r - X[0]) + Ki * X[2] - Kd * X[1], lo), hi)
+        y, u, u_left = np.empty(n_steps + 1), np.empty(n_steps + 1), np.empty(n_steps + 1)
+        # the derivative kick Kd delta(t) of a set-point step reaches dy/dt at t = L (no
+        # limited actuator passes it)
+        kick = K * Kd * c * r if r and limits is None else 0.0
+        exact_loop(np.ascontiguousarray(phi), np.ascontiguousarray(g1), np.ascontiguousarray(g2),
+                   np.array([Kp, Ki, Kd], dtype=float), np.array([b, c], dtype=float), r, d,
+                   float(lo), float(hi), M, kick, ANTI_WINDUP_CODES[anti_windup], float(Tt), h,
+                   y, u, u_left)  # fmt: skip
         out[case] = (y, u)
     return t, out
 

@@ -307,8 +307,9 @@ class _Buffers:
 
 def warm_up(order: int = 3) -> None:
     """Load (or compile) the kernels of design and stability order ``order``, the modality
-    check's k-means and the identification's now, so that the first shard, reduction or fit
-    of a process does not pay it."""
+    check's k-means, the identification's and the exact-delay responses' now, so that the
+    first shard, reduction, fit or response of a process does not pay it."""
+    from ...analysis.compiled import warm_up as warm_responses
     from ...analysis.loop import loop_polynomial
     from ...plants.compiled import warm_up as warm_identification
     from ...plants.plant import SOPTD
@@ -319,6 +320,7 @@ def warm_up(order: int = 3) -> None:
         return
     warm_kmeans()
     warm_identification()
+    warm_responses()
     loop = loop_polynomial(SOPTD(1.0, 1.0, 1.0, 1.0), order)
     lead = float(loop.leading)
     monic = type(loop)(loop.order, loop.A / lead, loop.Bp / lead, loop.Bi / lead, loop.Bd / lead)
