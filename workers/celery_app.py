@@ -173,13 +173,15 @@ class _EndAfterUnrecoverable(logging.Handler):
 
     def _end_later(self) -> None:
         time.sleep(self.grace)
-        import billiard
+        try:
+            import billiard
 
-        log.critical("the worker did not shut down within %.0f s: ending it", self.grace)
-        for child in billiard.active_children():  # the pool processes, with their tasks
-            with contextlib.suppress(OSError):
-                os.kill(child.pid, signal.SIGKILL)
-        os._exit(1)
+            log.critical("the worker did not shut down within %.0f s: ending it", self.grace)
+            for child in billiard.active_children():  # the pool processes, with their tasks
+                with contextlib.suppress(OSError):
+                    os.kill(child.pid, signal.SIGKILL)
+        finally:  # whatever failed above, the process ends
+            os._exit(1)
 
 
 @worker_init.connect

@@ -100,9 +100,11 @@ def _exact_responses(
     b, c = weights
     K, L, w, z = plant.K, plant.L, plant.omega, plant.zeta
     lo, hi = limits if limits is not None else (-math.inf, math.inf)
-    Tt = default_tracking_time(gains) if tracking_time is None else float(tracking_time)
     M = int(steps_per_delay)
     h = L / M
+    # at least a step, as the exported controller's is at least its sample time: a pure I
+    # controller's default (Ti = 0) would divide by zero
+    Tt = max(default_tracking_time(gains), h) if tracking_time is None else float(tracking_time)
     n_steps = math.ceil(t_end / h)
     t = np.arange(n_steps + 1) * h
     # state X = [y, dy/dt, integral of e]; inputs: v (delayed plant input), r, d_delayed
@@ -193,8 +195,8 @@ def responses(
         derivative's impulse at a set-point step does not pass a limited actuator.
     anti_windup : {"back-calculation", "conditional", "none"}
         What keeps the integrator in step with a saturated actuator: back-calculation with
-        ``tracking_time`` (default ``sqrt(Ti Td)``, or ``Ti`` without a derivative),
-        conditional integration (no integration that drives the actuator further out), or
+        ``tracking_time`` (default ``sqrt(Ti Td)``, or ``Ti`` without a derivative; at least a
+        step), conditional integration (no integration that drives the actuator further out), or
         nothing.
 
     Examples
@@ -227,6 +229,8 @@ def responses(
         limits = (lo, hi)
     if tracking_time is not None and not (tracking_time > 0 and math.isfinite(tracking_time)):
         raise OptionError("tracking_time", "must be positive")
+    if int(steps_per_delay) < 1:
+        raise OptionError("steps_per_delay", f"must be >= 1, got {steps_per_delay}")
     if pade_order is None:
         t, out = _exact_responses(
             plant,

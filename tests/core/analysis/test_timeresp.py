@@ -101,7 +101,18 @@ def test_pade_invariance_study():
     assert len({round(m["wgc"], 9) for m in study["measures"].values()}) == 1
 
 
+def test_a_pure_integral_controller_with_limits_has_finite_responses():
+    # its default tracking time (Ti = Kp / Ki = 0) is a step of the grid, as the exported
+    # controller's is its sample time: finite responses, the limits held
+    r = responses(BENCH["G5"], (0.0, 0.4, 0.0), t_end=20.0, u_limits=(-1.0, 1.0))
+    for y, u in ((r.setpoint_y, r.setpoint_u), (r.disturbance_y, r.disturbance_u)):
+        assert np.all(np.isfinite(y)) and np.all(np.isfinite(u))
+        assert np.all(np.abs(u) <= 1.0)
+
+
 def test_responses_reject_bad_input():
+    with pytest.raises(ValueError, match="steps_per_delay"):
+        responses(BENCH["G5"], (0.5, 0.3, 0.2), t_end=1.5 * BENCH["G5"].L, steps_per_delay=-1)
     with pytest.raises(ValueError):
         responses(BENCH["G1"], (1, np.nan, 1))
     with pytest.raises(ValueError):
