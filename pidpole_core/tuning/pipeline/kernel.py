@@ -151,8 +151,11 @@ class _StageOut:
     (Python right after a kernel runs on cold caches, and every fresh array costs its page
     faults: the outputs are allocated once and read into designs at the end): per block,
     pole type and Kp candidate the stable count, gain sums and packed mask, and the stable
-    positions of the block's sparse designs (a copy per block and pole type)."""
+    positions of the block's sparse designs (a copy per block and pole type). The blocks'
+    generators are seeded at once (seeding after a block's kernel runs on cold caches)."""
 
+    stage: compiled.BlockStage
+    streams: list[tuple[np.ndarray, np.ndarray]]
     sizes: list[int]
     counts: IntArray
     sums: FloatArray
@@ -160,22 +163,19 @@ class _StageOut:
     positions: dict[tuple[int, int], NDArray[np.uint16]]
 
     @classmethod
-    def empty(cls, config: DesignConfig, blocks: range) -> _StageOut:
+    def empty(cls, config: DesignConfig, stage: compiled.BlockStage, blocks: range) -> _StageOut:
         ranges = (block_range(config.samples, b) for b in blocks)
         sizes = [max(stop - start, 0) for start, stop in ranges]  # a block past them is empty
         shape = (len(blocks), len(config.pole_types), len(config.kp_from))
         width = (max(sizes, default=0) + 7) // 8
-        return cls(sizes, np.empty(shape, np.int64), np.empty((*shape, 3)),
+        return cls(stage, [block_streams(config.seed, b) for b in blocks], sizes,
+                   np.empty(shape, np.int64), np.empty((*shape, 3)),
                    np.empty((*shape, width), np.uint8), {})  # fmt: skip
 
-    def run(
-        self, config: DesignConfig, stage: compiled.BlockStage, i: int, block: int,
-        streams: tuple[np.ndarray, np.ndarray],
-    ) -> None:  # fmt: skip
-        """Block ``block``, the ``i``-th, through the stage: its draws (``streams``:
-        :func:`~pidpole_core.tuning.sampling.block_streams`), stability and reduction."""
-        size = self.sizes[i]
-        specs = stage.draw(streams, size)
+    def run(self, config: DesignConfig, i: int) -> None:
+        """The shard's ``i``-th block through the stage: draws, stability and reduction."""
+        size, stage = self.sizes[i], self.stage
+        specs = stage.draw(self.streams[i], size)
         for p, pt in enumerate(config.pole_types):
             pos = stage.run(pt, specs, self.counts[i, p], self.sums[i, p], self.packed[i, p])
             keep = max((n for n in self.counts[i, p].tolist() if _is_sparse(n, size)), default=0)
@@ -275,27 +275,23 @@ def sample_shard(
     order = config.stability_pade_order or config.pade_order
     check = loop if order == config.pade_order else _monic(loop_polynomial(config.plant, order))
     t0 = time.thread_time()
-    stage = None
+    blocks = range(first_block, last_block)
+    staged = None
     if kernel == "numba" and config.stability != "exact" and not config.targets:
         box = config.box
         stage = compiled.BlockStage(loop, check, config.pade_order, order, box.lows, box.widths,
                                     config.kp_from, _CHUNK)  # fmt: skip
-    blocks = range(first_block, last_block)
-    # the blocks' generators at once: seeding after a block's kernel runs on cold caches
-    streams = {b: block_streams(config.seed, b) for b in blocks} if stage is not None else {}
+        staged = _StageOut.empty(config, stage, blocks)
     cpu = [time.thread_time() - t0]  # loading the compiled code is part of the sampling
     lock = threading.Lock()
 
-    staged = _StageOut.empty(config, blocks) if stage is not None else None
-
     def one(i: int) -> _BlockResult | None:
-        block = first_block + i
         t0 = time.thread_time()
         result = None
-        if stage is not None and staged is not None:
-            staged.run(config, stage, i, block, streams[block])
+        if staged is not None:
+            staged.run(config, i)
         else:
-            result = _sample_block(config, loop, check, block, kernel)
+            result = _sample_block(config, loop, check, first_block + i, kernel)
         with lock:
             cpu[0] += time.thread_time() - t0
             if progress is not None:
