@@ -36,13 +36,12 @@ def _limit(x, lo, hi):  # type: ignore[no-untyped-def]
 
 @numba.njit(cache=True, nogil=True)
 def exact_loop(  # type: ignore[no-untyped-def]
-    phi, g1, g2, gains, weights, r, d, lo, hi, M, kick, anti_windup, Tt, h, y, u, u_left
+    phi, g1, g2, gains, b, r, d, lo, hi, M, kick, anti_windup, Tt, h, y, u, u_left
 ):
-    """One experiment (set-point ``r``, disturbance ``d``) into ``y``, ``u`` (``u(t_k+)``) and
-    ``u_left`` (``u(t_k-)``); ``kick``: the delayed derivative kick ``kick`` of ``dy/dt`` at
-    ``t = L`` (0 for none)."""
+    """One experiment (set-point ``r`` weighted by ``b``, disturbance ``d``) into ``y``,
+    ``u`` (``u(t_k+)``) and ``u_left`` (``u(t_k-)``); ``kick``: the delayed derivative kick
+    of ``dy/dt`` at ``t = L`` (0 for none)."""
     Kp, Ki, Kd = gains[0], gains[1], gains[2]
-    b = weights[0]
     x0 = 0.0
     x1 = 0.0
     x2 = 0.0
@@ -85,5 +84,5 @@ def warm_up() -> None:
     eye = np.eye(3)
     g = np.zeros((3, 2))
     out = [np.empty(3) for _ in range(3)]
-    exact_loop(eye, g, g, np.ones(3), np.ones(2), 1.0, 0.0, -np.inf, np.inf, 1, 0.0, 1, 1.0,
+    exact_loop(eye, g, g, np.ones(3), 1.0, 1.0, 0.0, -np.inf, np.inf, 1, 0.0, 1, 1.0,
                0.1, *out)  # fmt: skip

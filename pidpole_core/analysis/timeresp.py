@@ -122,7 +122,7 @@ def _exact_responses(
         # limited actuator passes it)
         kick = K * Kd * c * r if r and limits is None else 0.0
         exact_loop(np.ascontiguousarray(phi), np.ascontiguousarray(g1), np.ascontiguousarray(g2),
-                   np.array([Kp, Ki, Kd], dtype=float), np.array([b, c], dtype=float), r, d,
+                   np.array([Kp, Ki, Kd], dtype=float), float(b), r, d,
                    float(lo), float(hi), M, kick, ANTI_WINDUP_CODES[anti_windup], float(Tt), h,
                    y, u, u_left)  # fmt: skip
         out[case] = (y, u)
