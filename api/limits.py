@@ -132,7 +132,7 @@ class RequestLimits:
                 spool = tempfile.NamedTemporaryFile(prefix="pidpole-body-", suffix=".csv",
                                                     delete=False)  # fmt: skip
             except OSError:
-                await _answer(send, 503, NO_ROOM, {"Retry-After": "30", "Connection": "close"})
+                await _no_room(send)
                 return
         try:
             await self._read(scope, receive, send, path, limit, rows, spool)
@@ -197,7 +197,7 @@ class RequestLimits:
                 try:  # to the page cache: microseconds a chunk, on the event loop
                     spool.write(chunk)
                 except OSError:
-                    await _answer(send, 503, NO_ROOM, {"Retry-After": "30", "Connection": "close"})
+                    await _no_room(send)
                     return
             if not message.get("more_body", False):
                 break
@@ -205,7 +205,7 @@ class RequestLimits:
             try:
                 spool.flush()
             except OSError:
-                await _answer(send, 503, NO_ROOM, {"Retry-After": "30", "Connection": "close"})
+                await _no_room(send)
                 return
             scope.setdefault("state", {})[BODY_FILE] = spool.name
         replay = [{"type": "http.request", "body": b"".join(chunks), "more_body": False}]
@@ -219,6 +219,11 @@ class RequestLimits:
 #: the request state's name of a spooled CSV body's file (a route reads it from there)
 BODY_FILE = "body_file"
 NO_ROOM = "no room on this server for the body; try again later"
+
+
+async def _no_room(send: Send) -> None:
+    # the rest of the body is never read: the connection closes, as the 413's does
+    await _answer(send, 503, NO_ROOM, {"Retry-After": "30", "Connection": "close"})
 
 
 async def body_source(request: Any) -> bytes | str:
