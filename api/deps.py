@@ -47,10 +47,12 @@ async def get_session(settings: SettingsDep) -> AsyncIterator[Session]:
 
 
 async def get_owner(
-    settings: SettingsDep,
+    request: Request,
     credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)],
 ) -> str | None:
     """The caller's identity: a hash of its key (``None`` when the service has no keys)."""
+    # the settings read here, not as a dependency: every /v1 request solves this one
+    settings = cast(Settings, request.app.state.settings)
     if not settings.keys:
         return None
     key = None if credentials is None else valid_key(settings, f"Bearer {credentials.credentials}")

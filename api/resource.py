@@ -14,7 +14,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Query, Response, status
+from fastapi import APIRouter, Query, Request, Response, status
 from pydantic import BaseModel
 from sqlalchemy.orm import Session
 from starlette.concurrency import run_in_threadpool
@@ -25,7 +25,7 @@ from pidpole.services.queries import owned_by, page, status_filter
 from pidpole.services.settings import Settings
 
 from .answers import MAX_OFFSET, get_owned, require_succeeded
-from .deps import AUTH_RESPONSES, BODY_RESPONSES, DispatcherDep, OwnerDep, SessionDep, SettingsDep
+from .deps import AUTH_RESPONSES, BODY_RESPONSES, DispatcherDep, OwnerDep, SessionDep
 from .schemas import Status
 
 __all__ = ["JobKind", "parameter", "resource_router"]
@@ -102,11 +102,16 @@ def resource_router(kind: JobKind) -> APIRouter:
         return get_owned(values["session"], kind.model, values[id_param], values["owner"], noun)
 
     async def submit(**v: Any) -> Response:
+        # the settings and the dispatcher from the app's state, not as dependencies: FastAPI
+        # solving them was a fifth of the event loop's share of a submission
+        state = v["http"].app.state
+        settings: Settings = state.settings
+
         # the whole submission in one worker thread, its session opened and closed there: a
         # session dependency and a plain function would hop to a thread three times
         def work() -> tuple[str, BaseModel]:
-            with get_sessionmaker(v["settings"].database_url)() as session:
-                row = kind.submit(session, v["settings"], v["owner"], v["dispatcher"], v["request"])
+            with get_sessionmaker(settings.database_url)() as session:
+                row = kind.submit(session, settings, v["owner"], state.dispatcher, v["request"])
                 return row.id, kind.to_out(row)
 
         row_id, out = await run_in_threadpool(work)
@@ -125,12 +130,7 @@ def resource_router(kind: JobKind) -> APIRouter:
             _endpoint(
                 submit,
                 f"submit_{noun}",
-                [
-                    parameter("request", kind.request),
-                    parameter("settings", SettingsDep),
-                    owner,
-                    parameter("dispatcher", DispatcherDep),
-                ],
+                [parameter("request", kind.request), parameter("http", Request), owner],
                 kind.out,
             ),
             methods=["POST"],

@@ -59,7 +59,9 @@ def create_job(
     """Insert a queued job and its shards (the caller commits, then dispatches); ``study``
     is ``(study id, plant name)`` for a study's job. The rows are written by two INSERTs,
     not through the session's unit of work (a submission is mostly that bookkeeping): the
-    returned job, with its shards, is transient, what the caller dispatches and answers with."""
+    returned job is transient, what the caller answers with, its shards numbered
+    ``0 .. n_shards - 1`` (not loaded: building them and their relationship cost a tenth of a
+    submission)."""
     cfg = build_config(job_in)
     notes = job_in.plant.with_notes()[1]  # what the delay floor changed: into the result
     plan = shard_plan(cfg.samples, shard_samples)
@@ -89,7 +91,6 @@ def create_job(
         for i, (a, b) in enumerate(plan)
     ]  # fmt: skip
     connection.execute(_SHARD_INSERT, rows)
-    job.shards = [Shard(**r) for r in rows]
     return job
 
 

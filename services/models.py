@@ -21,6 +21,7 @@ from sqlalchemy import (
     Text,
     TypeDecorator,
     UniqueConstraint,
+    literal_column,
     update,
 )
 from sqlalchemy.orm import DeclarativeBase, Mapped, Session, mapped_column, relationship
@@ -34,6 +35,13 @@ ACTIVE = ("queued", "running", "reducing")
 
 
 UTC = timezone.utc  # datetime.UTC needs Python 3.11
+
+
+def is_active(status: Any) -> Any:
+    """``status IN ('queued', 'running', 'reducing')``, the statuses written into the SQL: a
+    list bound as parameters (SQLAlchemy's expanding IN) is rendered again at every execution,
+    a quarter of an admission's statements' time."""
+    return status.in_([literal_column(f"'{s}'") for s in ACTIVE])
 
 
 def utcnow() -> datetime:
@@ -61,7 +69,7 @@ def end_run(
     values: dict[str, Any] = {"status": status, "finished_at": utcnow()}
     if error is not None:
         values["error"] = error[:2000]
-    statement = update(model).where(model.id == row_id, model.status.in_(ACTIVE)).values(**values)
+    statement = update(model).where(model.id == row_id, is_active(model.status)).values(**values)
     return changed(session, statement) == 1
 
 

@@ -52,6 +52,7 @@ from .models import (
     RunResult,
     changed,
     end_run,
+    is_active,
     utcnow,
 )
 from .schemas import CertificationIn
@@ -262,7 +263,7 @@ def run_piece(url: str, run_id: str, number: int) -> bool:
             return False
         claim = (
             update(Run)
-            .where(Run.id == run_id, Run.status.in_(ACTIVE), Run.advanced < batch)
+            .where(Run.id == run_id, is_active(Run.status), Run.advanced < batch)
             .values(advanced=batch)
         )
         if changed(s, claim) == 1:

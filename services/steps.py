@@ -46,7 +46,7 @@ from . import runs, studies
 from .db import session_scope
 from .errors import TRANSIENT, Transient, run_step
 from .jobs import fail_job, start_job
-from .models import ACTIVE, FINISHED, Job, Result, Shard, changed, end_run, utcnow
+from .models import FINISHED, Job, Result, Shard, changed, end_run, is_active, utcnow
 from .storage import job_shards, load_design, load_shards, pack, shard_result, unpack
 from .units import RUN_KINDS, Unit, heartbeat
 
@@ -181,7 +181,7 @@ def reduce_job(url: str, job_id: str, dispatch_summaries: Callable[[str, list[in
             # a concurrent duplicate computes the same plan: writing it twice is harmless
             s.execute(
                 update(Job)
-                .where(Job.id == job_id, Job.status.in_(ACTIVE))
+                .where(Job.id == job_id, is_active(Job.status))
                 .values(
                     status="reducing",
                     plan=jsonable(plan.to_dict()),

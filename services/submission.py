@@ -21,7 +21,7 @@ from .db import dialect_insert
 from .dispatch import Dispatcher
 from .errors import InvalidRequest, QueueUnavailable, TooManyActive
 from .jobs import create_job, fail_job
-from .models import ACTIVE, Admission, Job, Run, Study, utcnow
+from .models import Admission, Job, Run, Study, is_active, utcnow
 from .runs import certification_config, create_run, fail_run, first_units
 from .schemas import CertificationIn, FleetOptions, JobIn, StudyIn
 from .settings import Settings
@@ -65,18 +65,18 @@ def _admission_statements(
     def mine(m: Any) -> Any:
         return m.owner.is_(None) if keyless else m.owner == bindparam("owner")
 
-    where = [mine(model), model.status.in_(ACTIVE)]
+    where = [mine(model), is_active(model.status)]
     if model is Job:
         where.append(Job.study_id.is_(None))  # a study's jobs count as the study
     active = select(func.count()).select_from(model).where(*where).scalar_subquery()
     jobs = (
         select(func.coalesce(func.sum(Job.samples), 0))
-        .where(mine(Job), Job.status.in_(ACTIVE))
+        .where(mine(Job), is_active(Job.status))
         .scalar_subquery()
     )
     runs = (
         select(func.coalesce(func.sum(Run.config["budget"].as_integer()), 0))
-        .where(mine(Run), Run.status.in_(ACTIVE))
+        .where(mine(Run), is_active(Run.status))
         .scalar_subquery()
     )
     return lock, select(active, jobs, runs)
@@ -123,7 +123,9 @@ def _admit(
 def _prepare(session: Session, dispatcher: Dispatcher, jobs: Sequence[Job]) -> dict[Unit, str]:
     """Task ids for the jobs' shards, stored in the submission's own transaction (one write
     transaction per submission: a burst of them waits less for SQLite's lock)."""
-    ids = dispatcher.prepare([Unit("shard", job.id, sh.index) for job in jobs for sh in job.shards])
+    # a job's shards are numbered 0 .. n_shards - 1 (:func:`~.jobs.create_job`)
+    units = [Unit("shard", job.id, i) for job in jobs for i in range(job.n_shards)]
+    ids = dispatcher.prepare(units)
     add_dispatch_rows(session, ids)
     return ids
 

@@ -52,6 +52,7 @@ class CeleryDispatcher(BaseDispatcher):
             app = make_celery(settings)
         self.settings = settings
         self.app = app
+        self._declared: set[str] = set()
         self._publish: dict[str, Any] = (
             {"retry": True, "retry_policy": retry_policy} if retry_policy else {}
         )
@@ -62,7 +63,13 @@ class CeleryDispatcher(BaseDispatcher):
             return self.settings.sampling_queue
         return self.settings.reduce_queue
 
-    def _send(self, unit: Unit, task_id: str) -> None:
+    def send(self, ids: dict[Unit, str]) -> None:
+        # one pooled producer for the batch, not one acquired and released per message
+        with self.app.producer_or_acquire() as producer:
+            for unit, task_id in ids.items():
+                self._send(unit, task_id, producer)
+
+    def _send(self, unit: Unit, task_id: str, producer: Any = None) -> None:
         queue = self.queue_of(unit)
         args = (unit.kind, unit.owner_id, unit.index)
         self.app.send_task(
@@ -75,8 +82,13 @@ class CeleryDispatcher(BaseDispatcher):
             # sixth of a publish)
             argsrepr=repr(args),
             kwargsrepr="{}",
+            producer=producer,
+            # a queue is declared by its first message (kombu copied and bound it again for
+            # every one); messages go by the default exchange, which needs no binding
+            declare=[] if queue in self._declared else None,
             **self._publish,
         )
+        self._declared.add(queue)
 
     def revoke(self, job_id: str, task_ids: list[str]) -> None:
         if task_ids:

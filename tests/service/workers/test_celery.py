@@ -221,6 +221,55 @@ def test_a_published_unit_is_the_message_celery_writes(redis_server, queue_prefi
     assert args == ["shard", "0123456789abcdef", 3] and kwargs == {}
 
 
+def test_a_batch_is_published_as_celery_publishes_each_unit(redis_server, queue_prefix, sqlite_url):
+    # the dispatcher publishes a batch on one producer and declares a queue once; the
+    # reference is Celery's own send_task for each unit alone (a producer of its own, the
+    # queue declared; the arguments' repr given, as the first test checks it): the same
+    # queues, in order, and the same messages but for the ids
+    import json
+
+    import redis
+
+    from pidpole.services.units import Unit
+    from pidpole.workers.celery_app import make_celery
+    from pidpole.workers.dispatch import RUN_UNIT_TASK, CeleryDispatcher
+
+    settings = Settings(database_url=sqlite_url, broker_url=redis_server, queue_prefix=queue_prefix)
+    dispatcher = CeleryDispatcher(settings)
+    units = [Unit("shard", "a" * 16, 0), Unit("reduce", "a" * 16), Unit("shard", "b" * 16, 1),
+             Unit("summary", "b" * 16, 2), Unit("study", "c" * 16)]  # fmt: skip
+    for round_ in range(2):  # the second after the queues were declared
+        dispatcher.send({u: f"ours-{round_}-{i}" for i, u in enumerate(units)})
+    reference = make_celery(settings)
+    for i, u in enumerate(units):
+        queue = dispatcher.queue_of(u)
+        args = (u.kind, u.owner_id, u.index)
+        reference.send_task(RUN_UNIT_TASK, args=args, queue=queue, routing_key=queue,
+                            task_id=f"ref-{i}", argsrepr=repr(args), kwargsrepr="{}")  # fmt: skip
+
+    client = redis.Redis.from_url(redis_server)
+
+    def drained(queue: str) -> list[dict]:
+        out = []
+        while (raw := client.rpop(queue)) is not None:  # kombu LPUSHes: oldest on the right
+            assert isinstance(raw, bytes)
+            message = json.loads(raw)
+            for key in ("id", "root_id"):
+                message["headers"].pop(key)
+            for key in ("correlation_id", "delivery_tag", "reply_to"):  # reply_to: the app's
+                message["properties"].pop(key)
+            if message["properties"].get("delivery_info"):
+                message["properties"]["delivery_info"].pop("delivery_tag", None)
+            out.append(message)
+        return out
+
+    for queue in (settings.sampling_queue, settings.reduce_queue):
+        messages = drained(queue)
+        ours, theirs = messages[: 2 * len(messages) // 3], messages[2 * len(messages) // 3 :]
+        n = len([u for u in units if dispatcher.queue_of(u) == queue])
+        assert len(theirs) == n and ours == theirs + theirs
+
+
 def test_a_worker_stuck_after_an_unrecoverable_error_is_ended():
     # Celery's warm shutdown after an "Unrecoverable error" can wait forever on the broker
     # (seen in CI after a Redis restart): the main process ends itself, its pool processes
