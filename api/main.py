@@ -18,6 +18,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.routing import Match
 from starlette.staticfiles import StaticFiles
 
+from pidpole.services.db import Checkpointer
 from pidpole.services.dispatch import Dispatcher
 from pidpole.services.errors import InvalidRequest, QueueUnavailable, TooManyActive
 from pidpole.services.migrate import upgrade
@@ -114,11 +115,13 @@ def create_app(settings: Settings | None = None, *, migrate: bool | None = None)
         app.state.dispatcher = dispatcher
         # the recovery sweep: at start-up it resumes what a previous process left unfinished
         sweeper = Sweeper(dispatcher, settings, lease=not settings.embedded).start()
+        checkpointer = Checkpointer(settings.database_url).start()
         # what start-up made lives as long as the process: out of the collector's full passes,
         # which then scan only what requests allocate (a full pass holds the interpreter)
         gc.freeze()
         yield
         sweeper.stop()
+        checkpointer.stop()
         dispatcher.shutdown()
         app.state.offload.shutdown()
 

@@ -8,8 +8,10 @@ from contextlib import contextmanager
 from functools import lru_cache
 
 from sqlalchemy import create_engine, event
-from sqlalchemy.engine import Engine
+from sqlalchemy.engine import Engine, make_url
 from sqlalchemy.orm import Session, sessionmaker
+
+from .periodic import Periodic
 
 
 def normalise_url(url: str) -> str:
@@ -55,11 +57,63 @@ def _create(url: str) -> Engine:
             cur.execute("PRAGMA journal_mode=WAL")
             cur.execute("PRAGMA synchronous=NORMAL")
             cur.execute("PRAGMA foreign_keys=ON")
+            if url in _CHECKPOINTED:  # a background thread checkpoints (Checkpointer)
+                cur.execute(f"PRAGMA wal_autocheckpoint={BACKSTOP_PAGES}")
             cur.close()
 
         return engine
     # a server that does not answer is an error within seconds (503), not a hang
     return create_engine(url, pool_pre_ping=True, connect_args={"connect_timeout": 5})
+
+
+#: SQLite URLs (normalised) whose WAL a :class:`Checkpointer` of this process checkpoints
+_CHECKPOINTED: set[str] = set()
+#: the WAL's size, in pages, at which a commit checkpoints it itself even so (SQLite's default
+#: is 1000): a backstop, should the background thread fall behind
+BACKSTOP_PAGES = 20_000
+
+
+class Checkpointer:
+    """SQLite's WAL checkpoints in a background thread, every ``interval`` seconds, not in
+    the commit that fills the WAL (SQLite's default: every 1000 pages, about sixty
+    submissions, one of which then copied them into the database and synced it, ~10 ms, the
+    service's p99). SQLite's documented alternative to its automatic checkpoints; the thread
+    runs them PASSIVE (it never waits for a reader or a writer) on a connection of its own,
+    and the commits of this process checkpoint only past :data:`BACKSTOP_PAGES`. A no-op for
+    other databases."""
+
+    def __init__(self, url: str, interval: float = 0.5):
+        self.url = normalise_url(url)
+        self.interval = interval
+        database = make_url(self.url).database
+        self.enabled = self.url.startswith("sqlite") and database not in (None, "", ":memory:")
+        self._periodic = Periodic("pidpole-checkpointer", interval, self._tick)
+
+    def checkpoint(self) -> tuple[int, int, int]:
+        """One PASSIVE checkpoint: SQLite's ``(busy, WAL frames, frames checkpointed)``."""
+        with get_engine(self.url).connect() as connection:
+            row = connection.exec_driver_sql("PRAGMA wal_checkpoint(PASSIVE)").one()
+        return int(row[0]), int(row[1]), int(row[2])
+
+    def _tick(self) -> None:
+        try:
+            self.checkpoint()
+        except Exception:  # a locked or missing database: the next one tries again
+            pass
+
+    def start(self) -> Checkpointer:
+        if self.enabled:
+            _CHECKPOINTED.add(self.url)
+            # connections made before know nothing of it: new ones are made with the pragma
+            get_engine(self.url).dispose()
+            self._periodic.start()
+        return self
+
+    def stop(self) -> None:
+        if self._periodic.running:
+            self._periodic.stop()
+            _CHECKPOINTED.discard(self.url)
+            get_engine(self.url).dispose()  # back to SQLite's own checkpoints
 
 
 def after_fork() -> None:

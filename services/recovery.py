@@ -31,7 +31,6 @@ from __future__ import annotations
 import logging
 import os
 import socket
-import threading
 import uuid
 from collections import defaultdict
 from dataclasses import dataclass, field
@@ -44,7 +43,6 @@ from .db import insert_for, session_scope
 from .dispatch import Census, Dispatcher
 from .jobs import fail_job
 from .models import (
-    ACTIVE,
     FINISHED,
     Job,
     Result,
@@ -54,8 +52,10 @@ from .models import (
     StudyResult,
     Task,
     changed,
+    is_active,
     utcnow,
 )
+from .periodic import Periodic
 from .runs import due_units, fail_run
 from .settings import Settings
 from .studies import fail_study
@@ -179,9 +179,9 @@ def sweep(dispatcher: Dispatcher, settings: Settings, now: datetime | None = Non
     timeout = timedelta(seconds=settings.heartbeat_timeout)
     stall = timedelta(seconds=settings.stall_timeout)
     with session_scope(url) as s:
-        jobs = list(s.execute(select(Job).where(Job.status.in_(ACTIVE))).scalars())
-        studies = list(s.execute(select(Study).where(Study.status.in_(ACTIVE))).scalars())
-        runs = list(s.execute(select(Run).where(Run.status.in_(ACTIVE))).scalars())
+        jobs = list(s.execute(select(Job).where(is_active(Job.status))).scalars())
+        studies = list(s.execute(select(Study).where(is_active(Study.status))).scalars())
+        runs = list(s.execute(select(Run).where(is_active(Run.status))).scalars())
         # the embedded executor's census is complete: no grace for a claim in progress (a
         # duplicate study reduction is only a waste)
         grace = timedelta(0) if census.complete else timeout
@@ -290,8 +290,7 @@ class Sweeper:
         self.dispatcher, self.settings = dispatcher, settings
         self.holder = holder_name()
         self.lease = lease
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
+        self._periodic = Periodic("pidpole-sweeper", settings.sweep_interval, self.sweep_once, True)
 
     def sweep_once(self) -> SweepReport | None:
         """Sweep if this process may (see ``lease``); never raises."""
@@ -304,17 +303,9 @@ class Sweeper:
             log.warning("recovery sweep failed: %s: %s", type(exc).__name__, str(exc)[:200])
             return None
 
-    def _loop(self) -> None:
-        self.sweep_once()
-        while not self._stop.wait(self.settings.sweep_interval):
-            self.sweep_once()
-
     def start(self) -> Sweeper:
-        self._thread = threading.Thread(target=self._loop, name="pidpole-sweeper", daemon=True)
-        self._thread.start()
+        self._periodic.start()
         return self
 
     def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=10)
+        self._periodic.stop()
