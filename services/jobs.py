@@ -6,7 +6,8 @@ The steps that compute are in :mod:`pidpole.services.steps`; how shard data is s
 
 from __future__ import annotations
 
-from typing import cast
+from collections.abc import Sequence
+from typing import Any, cast
 
 from sqlalchemy import Table, insert, update
 from sqlalchemy.orm import Session
@@ -49,19 +50,16 @@ def shard_plan(samples: int, shard_samples: int) -> list[tuple[int, int]]:
     return [(a, min(a + per, total)) for a in range(0, total, per)]
 
 
-def create_job(
-    session: Session,
+def new_job(
     job_in: JobIn,
     owner: str | None,
     shard_samples: int,
     study: tuple[str, str] | None = None,
-) -> Job:
-    """Insert a queued job and its shards (the caller commits, then dispatches); ``study``
-    is ``(study id, plant name)`` for a study's job. The rows are written by two INSERTs,
-    not through the session's unit of work (a submission is mostly that bookkeeping): the
-    returned job is transient, what the caller answers with, its shards numbered
-    ``0 .. n_shards - 1`` (not loaded: building them and their relationship cost a tenth of a
-    submission)."""
+) -> tuple[Job, list[dict[str, Any]]]:
+    """A queued job (transient) and its shards' rows, nothing written (:func:`insert_jobs`
+    writes them); ``study`` is ``(study id, plant name)`` for a study's job. The shards are
+    numbered ``0 .. n_shards - 1`` and not loaded on the job (building them and their
+    relationship cost a tenth of a submission)."""
     cfg = build_config(job_in)
     notes = job_in.plant.with_notes()[1]  # what the delay floor changed: into the result
     plan = shard_plan(cfg.samples, shard_samples)
@@ -79,19 +77,41 @@ def create_job(
         study_id=None if study is None else study[0],
         study_plant=None if study is None else study[1],
     )
-    columns = ("id", "owner", "status", "request", "config", "samples", "n_shards",
-               "shards_done", "created_at", "recoveries", "study_id", "study_plant")  # fmt: skip
-    # by the connection, with statements built once: the ORM's bulk path and a statement
-    # built per call were most of a submission's time
-    connection = session.connection()
-    connection.execute(_JOB_INSERT, {c: getattr(job, c) for c in columns})
     rows = [
         {"job_id": job.id, "index": i, "first_block": a, "last_block": b, "status": "queued",
          "attempts": 0}
         for i, (a, b) in enumerate(plan)
     ]  # fmt: skip
-    connection.execute(_SHARD_INSERT, rows)
-    return job
+    return job, rows
+
+
+_JOB_COLUMNS = ("id", "owner", "status", "request", "config", "samples", "n_shards",
+                "shards_done", "created_at", "recoveries", "study_id", "study_plant")  # fmt: skip
+
+
+def insert_jobs(session: Session, jobs: Sequence[tuple[Job, list[dict[str, Any]]]]) -> None:
+    """Write jobs made by :func:`new_job` and their shards, two INSERTs for all of them (the
+    caller commits). By the connection, with statements built once: the ORM's bulk path and
+    a statement built per call were most of a submission's time."""
+    if not jobs:
+        return
+    connection = session.connection()
+    connection.execute(_JOB_INSERT, [{c: getattr(job, c) for c in _JOB_COLUMNS} for job, _ in jobs])
+    connection.execute(_SHARD_INSERT, [row for _, rows in jobs for row in rows])
+
+
+def create_job(
+    session: Session,
+    job_in: JobIn,
+    owner: str | None,
+    shard_samples: int,
+    study: tuple[str, str] | None = None,
+) -> Job:
+    """Insert a queued job and its shards (the caller commits, then dispatches): :func:`new_job`
+    and :func:`insert_jobs`. The returned job is transient, what the caller answers with."""
+    made = new_job(job_in, owner, shard_samples, study)
+    insert_jobs(session, [made])
+    return made[0]
 
 
 _JOB_INSERT = insert(cast(Table, Job.__table__))

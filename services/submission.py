@@ -9,6 +9,7 @@ import functools
 import threading
 from collections import defaultdict
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 from sqlalchemy import bindparam, func, select
@@ -20,7 +21,7 @@ from pidpole_core.fleet import LoopData, fleet_steps
 from .db import dialect_insert
 from .dispatch import Dispatcher
 from .errors import InvalidRequest, QueueUnavailable, TooManyActive
-from .jobs import create_job, fail_job
+from .jobs import fail_job, insert_jobs, new_job
 from .models import Admission, Job, Run, Study, is_active, utcnow
 from .runs import certification_config, create_run, fail_run, first_units
 from .schemas import CertificationIn, FleetOptions, JobIn, StudyIn
@@ -82,23 +83,29 @@ def _admission_statements(
     return lock, select(active, jobs, runs)
 
 
-def _admit(
-    session: Session,
+def _usage(
+    session: Session, model: type[Job] | type[Study] | type[Run], owner: str | None
+) -> tuple[int, int]:
+    """Take the key's admission lock, held until the caller commits (a row lock on
+    PostgreSQL, the database's write lock on SQLite), and read what the key has active: the
+    number of its ``model`` rows (jobs, studies or runs) and the samples they have to go."""
+    lock, counts = _admission_statements(session.get_bind().dialect.name, model, owner is None)
+    connection = session.connection()  # Core statements: the ORM's execution path is slower
+    connection.execute(lock, {"owner": owner or "", "now": utcnow()})
+    active, jobs_running, runs_running = connection.execute(counts, {"owner": owner}).one()
+    return int(active), int(jobs_running) + int(runs_running)
+
+
+def _check(
     model: type[Job] | type[Study] | type[Run],
-    owner: str | None,
+    usage: tuple[int, int],
     settings: Settings,
     samples: int,
     retry_after: int,
 ) -> None:
-    """Check the key's limits for ``samples`` more samples of a new job or study (``model``),
-    holding the key's admission lock until the caller commits: concurrent submissions of one
-    key are admitted one at a time, so the limits hold exactly (a row lock on PostgreSQL, the
-    database's write lock on SQLite)."""
-    key, now = owner or "", utcnow()
-    lock, counts = _admission_statements(session.get_bind().dialect.name, model, owner is None)
-    connection = session.connection()  # Core statements: the ORM's execution path is slower
-    connection.execute(lock, {"owner": key, "now": now})
-    active, jobs_running, runs_running = connection.execute(counts, {"owner": owner}).one()
+    """Whether the key's limits take a new job, study or run (``model``) of ``samples`` more
+    samples, the key having ``usage`` (:func:`_usage`) active."""
+    active, running = usage
     noun = {Study: "studies", Run: "runs"}.get(model, "jobs")
     if active >= settings.max_active_jobs_per_key:
         raise TooManyActive(
@@ -111,7 +118,6 @@ def _admit(
             f"{samples} samples in all is more than a key may have active on this service "
             f"({budget})",
         )
-    running = int(jobs_running) + int(runs_running)
     if running + samples > budget:
         raise TooManyActive(
             f"this key's active jobs have {running} samples to go and {samples} more would "
@@ -120,10 +126,24 @@ def _admit(
         )
 
 
+def _admit(
+    session: Session,
+    model: type[Job] | type[Study] | type[Run],
+    owner: str | None,
+    settings: Settings,
+    samples: int,
+    retry_after: int,
+) -> None:
+    """Check the key's limits for ``samples`` more samples of a new job, study or run
+    (``model``), holding the key's admission lock until the caller commits: concurrent
+    submissions of one key are admitted one at a time, so the limits hold exactly."""
+    _check(model, _usage(session, model, owner), settings, samples, retry_after)
+
+
 def _prepare(session: Session, dispatcher: Dispatcher, jobs: Sequence[Job]) -> dict[Unit, str]:
     """Task ids for the jobs' shards, stored in the submission's own transaction (one write
     transaction per submission: a burst of them waits less for SQLite's lock)."""
-    # a job's shards are numbered 0 .. n_shards - 1 (:func:`~.jobs.create_job`)
+    # a job's shards are numbered 0 .. n_shards - 1 (:func:`~.jobs.new_job`)
     units = [Unit("shard", job.id, i) for job in jobs for i in range(job.n_shards)]
     ids = dispatcher.prepare(units)
     add_dispatch_rows(session, ids)
@@ -149,22 +169,81 @@ def _dispatch(
         ) from None
 
 
+@dataclass(eq=False)
+class _Pending:
+    """A job waiting for its key's admission: made (not written), its task ids chosen."""
+
+    job: Job
+    shards: list[dict[str, Any]]
+    ids: dict[Unit, str]
+    done: bool = False
+    error: BaseException | None = None
+
+
+#: each key's jobs waiting for admission, in the order they came (guarded by _WAITING_LOCK)
+_WAITING: dict[str, list[_Pending]] = defaultdict(list)
+_WAITING_LOCK = threading.Lock()
+
+
+def _admit_jobs(
+    session: Session, settings: Settings, owner: str | None, batch: list[_Pending]
+) -> None:
+    """Admit ``batch``, a key's waiting jobs, in one transaction: each checked in turn
+    against the key's usage plus the jobs admitted before it (as many submissions one after
+    another would be), the admitted ones written and committed together. Each job's outcome
+    is set (``done``, and ``error`` for a job refused or a transaction that failed)."""
+    admitted: list[_Pending] = []
+    try:
+        active, running = _usage(session, Job, owner)
+        for p in batch:
+            samples = int(p.job.samples or 0)
+            try:
+                _check(Job, (active, running), settings, samples, retry_after=10)
+            except (TooManyActive, InvalidRequest) as exc:
+                p.error = exc
+                continue
+            active, running = active + 1, running + samples
+            admitted.append(p)
+        insert_jobs(session, [(p.job, p.shards) for p in admitted])
+        add_dispatch_rows(session, {u: t for p in admitted for u, t in p.ids.items()})
+        session.commit()  # the jobs exist before any task can look for them
+    except BaseException as exc:  # nothing was admitted: each job fails with it
+        session.rollback()  # and the key's lock is free again
+        for p in batch:
+            if p.error is None:
+                p.error = exc
+        if not isinstance(exc, Exception):
+            raise
+    finally:
+        for p in batch:
+            p.done = True
+
+
 def submit_job(
     session: Session, settings: Settings, owner: str | None, dispatcher: Dispatcher, job_in: JobIn
 ) -> Job:
-    """Validate against the service's limits, store the job with its shards, queue them."""
+    """Validate against the service's limits, store the job with its shards, queue them.
+
+    The jobs of one key that wait for its admission lock are admitted together: whoever gets
+    the lock admits every job waiting then, in the order they came, in one transaction
+    (:func:`_admit_jobs`), and the others find theirs done (a burst of one key's submissions
+    commits a few times, not once per job). The limits hold exactly as if one at a time."""
     _check_samples(job_in.samples, settings)
-    ids: dict[Unit, str] = {}
+    job, shards = new_job(job_in, owner, settings.shard_samples)  # before the lock: no I/O
+    ids = dispatcher.prepare([Unit("shard", job.id, i) for i in range(job.n_shards)])
+    pending = _Pending(job, shards, ids)
+    key = owner or ""
+    with _WAITING_LOCK:
+        _WAITING[key].append(pending)
     with _admission(owner):
-        try:
-            _admit(session, Job, owner, settings, job_in.samples, retry_after=10)
-            job = create_job(session, job_in, owner, settings.shard_samples)
-            ids = _prepare(session, dispatcher, [job])
-            session.commit()  # the job exists before any task can look for it
-        except Exception:
-            session.rollback()  # and the key's lock is free again
-            dispatcher.forget(ids)
-            raise
+        if not pending.done:  # no one admitted it meanwhile: this thread admits the batch
+            with _WAITING_LOCK:
+                batch, _WAITING[key] = _WAITING[key], []
+            _admit_jobs(session, settings, owner, batch)
+    # past the lock, its admission is done: whoever took it held the lock until it was
+    if pending.error is not None:
+        dispatcher.forget(ids)
+        raise pending.error
     url = settings.database_url
     _dispatch(
         dispatcher,
