@@ -6,6 +6,7 @@ import asyncio
 import gc
 import logging
 from collections.abc import AsyncIterator
+from concurrent.futures import ThreadPoolExecutor
 from contextlib import asynccontextmanager
 from typing import Any
 
@@ -46,6 +47,9 @@ from .routes import (
 )
 
 log = logging.getLogger(__name__)
+
+#: threads that run submissions (POST /v1/jobs, /v1/studies, ...)
+SUBMITTERS = 8
 
 
 def make_dispatcher(settings: Settings) -> Dispatcher:
@@ -113,6 +117,10 @@ def create_app(settings: Settings | None = None, *, migrate: bool | None = None)
         await asyncio.to_thread(warm_up)
         dispatcher = make_dispatcher(settings)
         app.state.dispatcher = dispatcher
+        # the submissions' threads: a burst of them waits here, never in the threads status
+        # reads need (one key's admissions run one at a time anyway); a hop to this pool
+        # costs two thirds of one to AnyIO's
+        app.state.submitters = ThreadPoolExecutor(SUBMITTERS, thread_name_prefix="pidpole-submit")
         # the recovery sweep: at start-up it resumes what a previous process left unfinished
         sweeper = Sweeper(dispatcher, settings, lease=not settings.embedded).start()
         checkpointer = Checkpointer(settings.database_url).start()
@@ -120,6 +128,7 @@ def create_app(settings: Settings | None = None, *, migrate: bool | None = None)
         # which then scan only what requests allocate (a full pass holds the interpreter)
         gc.freeze()
         yield
+        app.state.submitters.shutdown(wait=True)  # the submissions in progress end first
         sweeper.stop()
         checkpointer.stop()
         dispatcher.shutdown()

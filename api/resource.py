@@ -9,6 +9,7 @@ added to the router this returns.
 
 from __future__ import annotations
 
+import asyncio
 import inspect
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -17,7 +18,6 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Query, Request, Response, status
 from pydantic import BaseModel
 from sqlalchemy.orm import Session
-from starlette.concurrency import run_in_threadpool
 
 from pidpole.services.db import get_sessionmaker
 from pidpole.services.dispatch import Dispatcher
@@ -107,14 +107,14 @@ def resource_router(kind: JobKind) -> APIRouter:
         state = v["http"].app.state
         settings: Settings = state.settings
 
-        # the whole submission in one worker thread, its session opened and closed there: a
-        # session dependency and a plain function would hop to a thread three times
+        # the whole submission in one thread of the submitters' pool, its session opened and
+        # closed there: a session dependency and a plain function would hop three times
         def work() -> tuple[str, BaseModel]:
             with get_sessionmaker(settings.database_url)() as session:
                 row = kind.submit(session, settings, v["owner"], state.dispatcher, v["request"])
                 return row.id, kind.to_out(row)
 
-        row_id, out = await run_in_threadpool(work)
+        row_id, out = await asyncio.get_running_loop().run_in_executor(state.submitters, work)
         # the document as the response model writes it, without FastAPI validating the model
         # it was built as once more (a submission's answer is on every client's path)
         return Response(
