@@ -48,7 +48,8 @@ from .routes import (
 
 log = logging.getLogger(__name__)
 
-#: threads that run submissions (POST /v1/jobs, /v1/studies, ...)
+#: threads that run the submissions of jobs, studies and certifications (a fleet's, which
+#: encodes its loops' data first, runs in AnyIO's)
 SUBMITTERS = 8
 
 
@@ -120,7 +121,8 @@ def create_app(settings: Settings | None = None, *, migrate: bool | None = None)
         # the submissions' threads: a burst of them waits here, never in the threads status
         # reads need (one key's admissions run one at a time anyway); a hop to this pool
         # costs two thirds of one to AnyIO's
-        app.state.submitters = ThreadPoolExecutor(SUBMITTERS, thread_name_prefix="pidpole-submit")
+        submitters = ThreadPoolExecutor(SUBMITTERS, thread_name_prefix="pidpole-submit")
+        app.state.submitters = submitters
         # the recovery sweep: at start-up it resumes what a previous process left unfinished
         sweeper = Sweeper(dispatcher, settings, lease=not settings.embedded).start()
         checkpointer = Checkpointer(settings.database_url).start()
@@ -128,7 +130,7 @@ def create_app(settings: Settings | None = None, *, migrate: bool | None = None)
         # which then scan only what requests allocate (a full pass holds the interpreter)
         gc.freeze()
         yield
-        app.state.submitters.shutdown(wait=True)  # the submissions in progress end first
+        submitters.shutdown(wait=True)  # the submissions in progress end first
         sweeper.stop()
         checkpointer.stop()
         dispatcher.shutdown()

@@ -59,6 +59,7 @@ def _create(url: str) -> Engine:
             cur.execute("PRAGMA foreign_keys=ON")
             if url in _CHECKPOINTED:  # a background thread checkpoints (Checkpointer)
                 cur.execute(f"PRAGMA wal_autocheckpoint={BACKSTOP_PAGES}")
+                cur.execute(f"PRAGMA journal_size_limit={WAL_KEEP_BYTES}")
             cur.close()
 
         return engine
@@ -71,6 +72,8 @@ _CHECKPOINTED: set[str] = set()
 #: the WAL's size, in pages, at which a commit checkpoints it itself even so (SQLite's default
 #: is 1000): a backstop, should the background thread fall behind
 BACKSTOP_PAGES = 20_000
+#: the size a checkpointed WAL file is cut back to (it would stay as large as it once grew)
+WAL_KEEP_BYTES = 16 * 2**20
 
 
 class Checkpointer:
@@ -78,9 +81,9 @@ class Checkpointer:
     the commit that fills the WAL (SQLite's default: every 1000 pages, about sixty
     submissions, one of which then copied them into the database and synced it, ~10 ms, the
     service's p99). SQLite's documented alternative to its automatic checkpoints; the thread
-    runs them PASSIVE (it never waits for a reader or a writer) on a connection of its own,
-    and the commits of this process checkpoint only past :data:`BACKSTOP_PAGES`. A no-op for
-    other databases."""
+    runs them PASSIVE (it never waits for a reader or a writer) on a pooled connection, the
+    commits of this process checkpoint only past :data:`BACKSTOP_PAGES`, and a checkpointed
+    WAL is truncated to :data:`WAL_KEEP_BYTES`. A no-op for other databases."""
 
     def __init__(self, url: str, interval: float = 0.5):
         self.url = normalise_url(url)
@@ -110,7 +113,7 @@ class Checkpointer:
         return self
 
     def stop(self) -> None:
-        if self._periodic.running:
+        if self.url in _CHECKPOINTED:
             self._periodic.stop()
             _CHECKPOINTED.discard(self.url)
             get_engine(self.url).dispose()  # back to SQLite's own checkpoints

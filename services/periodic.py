@@ -9,7 +9,8 @@ from collections.abc import Callable
 
 class Periodic:
     """``tick()`` every ``interval`` seconds in a daemon thread named ``name``, and at once
-    when ``first``; :meth:`stop` ends it (a tick in progress finishes first)."""
+    when ``first``; :meth:`stop` ends it, waiting up to 10 s for a tick in progress. Started
+    once."""
 
     def __init__(self, name: str, interval: float, tick: Callable[[], object], first: bool = False):
         self.name, self.interval, self.tick, self.first = name, interval, tick, first

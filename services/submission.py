@@ -5,11 +5,12 @@ Errors are typed (:mod:`pidpole.services.errors`): the API maps them to 422, 429
 
 from __future__ import annotations
 
+import copy
 import functools
 import threading
 from collections import defaultdict
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 from sqlalchemy import bindparam, func, select
@@ -171,7 +172,8 @@ def _dispatch(
 
 @dataclass(eq=False)
 class _Pending:
-    """A job waiting for its key's admission: made (not written), its task ids chosen."""
+    """A job waiting for its key's admission: made (not written), its task ids chosen; its
+    outcome (``done``; ``error`` when refused or not written) set by whoever admits it."""
 
     job: Job
     shards: list[dict[str, Any]]
@@ -180,9 +182,30 @@ class _Pending:
     error: BaseException | None = None
 
 
-#: each key's jobs waiting for admission, in the order they came (guarded by _WAITING_LOCK)
-_WAITING: dict[str, list[_Pending]] = defaultdict(list)
-_WAITING_LOCK = threading.Lock()
+@dataclass(eq=False)
+class _Waiting:
+    """One key's jobs waiting for admission (in the order they came) and whether one of
+    their threads is admitting a batch; ``changed`` guards both and wakes the waiting."""
+
+    jobs: list[_Pending] = field(default_factory=list)
+    busy: bool = False
+    changed: threading.Condition = field(default_factory=threading.Condition)
+
+
+#: per database, key and limits (a batch is admitted by one session against one set of
+#: limits), the jobs waiting
+_WAITING: dict[tuple[str, str, int, int], _Waiting] = defaultdict(_Waiting)
+
+
+def _own(exc: BaseException) -> BaseException:
+    """A copy of the batch's failure for one more thread to raise (one exception raised in
+    many threads would gather all their tracebacks)."""
+    if not isinstance(exc, Exception):  # an interrupt stays with the thread it interrupted
+        return RuntimeError(f"the admission was interrupted ({type(exc).__name__})")
+    try:
+        return copy.copy(exc)
+    except Exception:
+        return RuntimeError(f"the admission failed: {type(exc).__name__}: {exc}"[:500])
 
 
 def _admit_jobs(
@@ -190,11 +213,14 @@ def _admit_jobs(
 ) -> None:
     """Admit ``batch``, a key's waiting jobs, in one transaction: each checked in turn
     against the key's usage plus the jobs admitted before it (as many submissions one after
-    another would be), the admitted ones written and committed together. Each job's outcome
-    is set (``done``, and ``error`` for a job refused or a transaction that failed)."""
-    admitted: list[_Pending] = []
+    another would be), the admitted ones written and committed together. Sets each job's
+    ``error``: its refusal, or, when the transaction did not commit, the failure for all
+    (a job refused because of jobs that were then not written would have been admitted),
+    which is then raised."""
+    committed = False
     try:
         active, running = _usage(session, Job, owner)
+        admitted: list[_Pending] = []
         for p in batch:
             samples = int(p.job.samples or 0)
             try:
@@ -207,16 +233,17 @@ def _admit_jobs(
         insert_jobs(session, [(p.job, p.shards) for p in admitted])
         add_dispatch_rows(session, {u: t for p in admitted for u, t in p.ids.items()})
         session.commit()  # the jobs exist before any task can look for them
-    except BaseException as exc:  # nothing was admitted: each job fails with it
-        session.rollback()  # and the key's lock is free again
-        for p in batch:
-            if p.error is None:
-                p.error = exc
-        if not isinstance(exc, Exception):
-            raise
+        committed = True
+    except BaseException as exc:  # the admitting thread raises it, the others a copy each
+        for p in batch:  # before the rollback, which can fail too
+            p.error = _own(exc)
+        raise
     finally:
-        for p in batch:
-            p.done = True
+        if not committed:
+            try:
+                session.rollback()  # and the key's lock is free again
+            except Exception:  # the connection is gone: its transaction is too
+                pass
 
 
 def submit_job(
@@ -224,23 +251,44 @@ def submit_job(
 ) -> Job:
     """Validate against the service's limits, store the job with its shards, queue them.
 
-    The jobs of one key that wait for its admission lock are admitted together: whoever gets
-    the lock admits every job waiting then, in the order they came, in one transaction
-    (:func:`_admit_jobs`), and the others find theirs done (a burst of one key's submissions
-    commits a few times, not once per job). The limits hold exactly as if one at a time."""
+    The jobs of one key that wait to be admitted are admitted together: a job that finds no
+    batch in progress takes the key's admission lock and admits every job waiting by then, in
+    the order they came, in one transaction (:func:`_admit_jobs`); the others wait for their
+    outcome (a burst of one key's submissions commits a few times, not once per job). The
+    limits hold exactly as if they came one at a time."""
     _check_samples(job_in.samples, settings)
     job, shards = new_job(job_in, owner, settings.shard_samples)  # before the lock: no I/O
     ids = dispatcher.prepare([Unit("shard", job.id, i) for i in range(job.n_shards)])
     pending = _Pending(job, shards, ids)
-    key = owner or ""
-    with _WAITING_LOCK:
-        _WAITING[key].append(pending)
-    with _admission(owner):
-        if not pending.done:  # no one admitted it meanwhile: this thread admits the batch
-            with _WAITING_LOCK:
-                batch, _WAITING[key] = _WAITING[key], []
-            _admit_jobs(session, settings, owner, batch)
-    # past the lock, its admission is done: whoever took it held the lock until it was
+    key = (settings.database_url, owner or "", settings.max_active_jobs_per_key,
+           settings.max_active_samples_per_key)  # fmt: skip
+    waiting = _WAITING[key]
+    batch: list[_Pending] = []
+    try:
+        with waiting.changed:
+            waiting.jobs.append(pending)
+            while waiting.busy and not pending.done:
+                waiting.changed.wait()
+            lead = not pending.done
+            if lead:
+                waiting.busy = True
+        if lead:  # this thread admits every job waiting now, its own among them
+            try:
+                with _admission(owner):
+                    with waiting.changed:
+                        batch, waiting.jobs = waiting.jobs, []
+                    _admit_jobs(session, settings, owner, batch)
+            finally:
+                with waiting.changed:
+                    waiting.busy = False
+                    for p in batch:
+                        p.done = True
+                    if pending in waiting.jobs:  # interrupted before its batch was taken
+                        waiting.jobs.remove(pending)
+                    waiting.changed.notify_all()
+    except BaseException:
+        dispatcher.forget(ids)
+        raise
     if pending.error is not None:
         dispatcher.forget(ids)
         raise pending.error

@@ -53,6 +53,7 @@ class CeleryDispatcher(BaseDispatcher):
         self.settings = settings
         self.app = app
         self._declared: set[str] = set()
+        self._declare_once = settings.broker_url.startswith(("redis://", "rediss://", "unix://"))
         self._publish: dict[str, Any] = (
             {"retry": True, "retry_policy": retry_policy} if retry_policy else {}
         )
@@ -83,9 +84,10 @@ class CeleryDispatcher(BaseDispatcher):
             argsrepr=repr(args),
             kwargsrepr="{}",
             producer=producer,
-            # a queue is declared by its first message (kombu copied and bound it again for
-            # every one); messages go by the default exchange, which needs no binding
-            declare=[] if queue in self._declared else None,
+            # on Redis a queue is declared by its first message (kombu copied and bound it
+            # again for every one): a declaration writes only a binding, and the messages go
+            # by the default exchange, which reads none (a lost queue is made by the push)
+            declare=[] if self._declare_once and queue in self._declared else None,
             **self._publish,
         )
         self._declared.add(queue)

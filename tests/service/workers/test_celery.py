@@ -238,16 +238,18 @@ def test_a_batch_is_published_as_celery_publishes_each_unit(redis_server, queue_
     dispatcher = CeleryDispatcher(settings)
     units = [Unit("shard", "a" * 16, 0), Unit("reduce", "a" * 16), Unit("shard", "b" * 16, 1),
              Unit("summary", "b" * 16, 2), Unit("study", "c" * 16)]  # fmt: skip
-    for round_ in range(2):  # the second after the queues were declared
+    client = redis.Redis.from_url(redis_server)
+    for round_ in range(2):  # the second after the queues were declared, and their bindings
         dispatcher.send({u: f"ours-{round_}-{i}" for i, u in enumerate(units)})
+        for key in client.scan_iter(f"_kombu.binding*{queue_prefix}*"):  # lost (a restart)
+            client.delete(key)
+    assert dispatcher._declared == {settings.sampling_queue, settings.reduce_queue}
     reference = make_celery(settings)
     for i, u in enumerate(units):
         queue = dispatcher.queue_of(u)
         args = (u.kind, u.owner_id, u.index)
         reference.send_task(RUN_UNIT_TASK, args=args, queue=queue, routing_key=queue,
                             task_id=f"ref-{i}", argsrepr=repr(args), kwargsrepr="{}")  # fmt: skip
-
-    client = redis.Redis.from_url(redis_server)
 
     def drained(queue: str) -> list[dict]:
         out = []
