@@ -26,8 +26,9 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 import numpy as np
-from sqlalchemy import func, select, update
+from sqlalchemy import case, func, select, update
 from sqlalchemy.exc import IntegrityError
+from sqlalchemy.orm import Session
 
 from pidpole_core.serialize import jsonable
 from pidpole_core.tuning.pipeline import (
@@ -88,22 +89,33 @@ def sample_shard(url: str, job_id: str, index: int, threads: int = 1) -> bool:
                 .values(status="done", masks=masks, stats=stats, seconds=time.perf_counter() - t0)
             )
     with session_scope(url) as s:
-        done = s.execute(
-            select(func.count())
-            .select_from(Shard)
-            .where(Shard.job_id == job_id, Shard.status == "done")
-        ).scalar_one()
-        # progress: whatever the recovery sweep found stalled is moving again
-        s.execute(update(Job).where(Job.id == job_id).values(shards_done=done, stalled_since=None))
-        claim = (
-            update(Job)
-            .where(Job.id == job_id, Job.status.in_(("queued", "running")), Job.n_shards == done)
-            .values(status="reducing")
-        )
-        if changed(s, claim) == 1:
+        if record_progress(s, job_id):
             return True
         job = s.get(Job, job_id)
         return already and job is not None and job.status == "reducing" and job.plan is None
+
+
+def record_progress(s: Session, job_id: str) -> bool:
+    """Store the job's count of done shards (whatever the recovery sweep found stalled is
+    moving again); True when this call moved the job, all its shards done, to reducing.
+
+    The count is taken by the UPDATE itself and never lowers the stored one: counted apart
+    (before), a shard finishing between another's count and its write let that write put
+    the older, lower count over the newer (a succeeded job read 3 of 4 shards done)."""
+    done = (
+        select(func.count())
+        .select_from(Shard)
+        .where(Shard.job_id == job_id, Shard.status == "done")
+        .scalar_subquery()
+    )
+    progress = case((done > Job.shards_done, done), else_=Job.shards_done)
+    s.execute(update(Job).where(Job.id == job_id).values(shards_done=progress, stalled_since=None))
+    claim = (
+        update(Job)
+        .where(Job.id == job_id, Job.status.in_(("queued", "running")), Job.n_shards == done)
+        .values(status="reducing")
+    )
+    return changed(s, claim) == 1
 
 
 def summarise_shard(url: str, job_id: str, index: int) -> bool:
