@@ -141,12 +141,15 @@ def _admit(
     _check(model, _usage(session, model, owner), settings, samples, retry_after)
 
 
+def _shard_units(jobs: Sequence[Job]) -> list[Unit]:
+    # a job's shards are numbered 0 .. n_shards - 1 (:func:`~.jobs.new_job`)
+    return [Unit("shard", job.id, i) for job in jobs for i in range(job.n_shards)]
+
+
 def _prepare(session: Session, dispatcher: Dispatcher, jobs: Sequence[Job]) -> dict[Unit, str]:
     """Task ids for the jobs' shards, stored in the submission's own transaction (one write
     transaction per submission: a burst of them waits less for SQLite's lock)."""
-    # a job's shards are numbered 0 .. n_shards - 1 (:func:`~.jobs.new_job`)
-    units = [Unit("shard", job.id, i) for job in jobs for i in range(job.n_shards)]
-    ids = dispatcher.prepare(units)
+    ids = dispatcher.prepare(_shard_units(jobs))
     add_dispatch_rows(session, ids)
     return ids
 
@@ -258,7 +261,7 @@ def submit_job(
     limits hold exactly as if they came one at a time."""
     _check_samples(job_in.samples, settings)
     job, shards = new_job(job_in, owner, settings.shard_samples)  # before the lock: no I/O
-    ids = dispatcher.prepare([Unit("shard", job.id, i) for i in range(job.n_shards)])
+    ids = dispatcher.prepare(_shard_units([job]))
     pending = _Pending(job, shards, ids)
     key = (settings.database_url, owner or "", settings.max_active_jobs_per_key,
            settings.max_active_samples_per_key)  # fmt: skip
