@@ -51,7 +51,8 @@ services:
 
   api:
     build: .
-    command: ["pidpole", "serve", "--host", "0.0.0.0", "--port", "8000"]
+    # two server processes: a submission is Python, one core each (README, "With workers")
+    command: ["pidpole", "serve", "--host", "0.0.0.0", "--port", "8000", "--workers", "2"]
     restart: unless-stopped
     environment: *pidpole-env
     ports:

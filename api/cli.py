@@ -4,8 +4,11 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from typing import Any
+
+from pidpole_core.cli import UsageError
 
 __all__ = ["add_commands"]
 
@@ -19,6 +22,13 @@ def add_commands(sub: Any) -> None:
     )
     sv.add_argument("--host", default="127.0.0.1", help="bind address (127.0.0.1)")
     sv.add_argument("--port", type=int, default=8000, help="port (8000)")
+    sv.add_argument(
+        "--workers",
+        type=int,
+        default=1,
+        help="server processes on the one port (1); more than one needs PIDPOLE_BROKER_URL "
+        "(concurrent clients: a process runs its Python on one core at a time)",
+    )
     sv.set_defaults(func=_cmd_serve)
 
 
@@ -31,6 +41,13 @@ def _cmd_serve(args: argparse.Namespace) -> int:
     from .main import create_app
 
     settings = get_settings()
+    if args.workers < 1:
+        raise UsageError("--workers must be >= 1")
+    if args.workers > 1 and settings.embedded:
+        # each process would run the jobs it took and resume, at its start, every job left
+        # unfinished: the others' too
+        raise UsageError("--workers above 1 needs PIDPOLE_BROKER_URL (in-process jobs run in one "
+                         "process)")  # fmt: skip
     hosts = settings.hosts
     if hosts is not None and args.host not in ("0.0.0.0", "::") and args.host not in hosts:
         # the address it is asked to serve on is a name clients use
@@ -45,10 +62,19 @@ def _cmd_serve(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     mode = "embedded (in-process jobs)" if settings.embedded else "Celery workers"
+    if args.workers > 1:
+        mode += f", {args.workers} server processes"
     print(
         f"pidpole: serving on http://{args.host}:{args.port} with {mode}, "
         f"database {safe_url(settings.database_url)}",
         file=sys.stderr,
     )
-    uvicorn.run(create_app(settings), host=args.host, port=args.port, log_level="info")
+    if args.workers == 1:
+        uvicorn.run(create_app(settings), host=args.host, port=args.port, log_level="info")
+        return 0
+    # uvicorn starts each process from an import string; they read their settings from the
+    # environment, the host added above with them
+    os.environ["PIDPOLE_ALLOWED_HOSTS"] = settings.allowed_hosts
+    uvicorn.run("pidpole.api.main:app_from_environment", factory=True, workers=args.workers,
+                host=args.host, port=args.port, log_level="info")  # fmt: skip
     return 0

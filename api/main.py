@@ -104,6 +104,12 @@ def database_problem(exc: BaseException) -> str:
     return "the database is unavailable; try again shortly"
 
 
+def app_from_environment() -> FastAPI:
+    """The app of one process of ``pidpole serve --workers N`` (uvicorn's factory, called in
+    each process it starts): :func:`create_app` with the settings of the environment."""
+    return create_app(get_settings())
+
+
 def create_app(settings: Settings | None = None, *, migrate: bool | None = None) -> FastAPI:
     """Build the app. With no broker, jobs run in-process and the database is migrated at
     start-up, so that the first command just works."""

@@ -36,10 +36,10 @@ def percentile(values, q: float) -> float:
 
 
 @contextlib.contextmanager
-def pidpole_server(prefix: str, broker_url: str = "", **extra):
+def pidpole_server(prefix: str, broker_url: str = "", workers: int = 1, **extra):
     """A real ``pidpole serve`` process (embedded mode unless ``broker_url``, a throwaway
-    SQLite file; ``extra`` settings as ``PIDPOLE_*``) on a free loopback port, until /healthz
-    answers; yields its base URL and stops it after."""
+    SQLite file; ``extra`` settings as ``PIDPOLE_*``; ``workers`` server processes) on a free
+    loopback port, until /healthz answers; yields its base URL and stops it after."""
     import subprocess
     import tempfile
     from pathlib import Path
@@ -54,7 +54,7 @@ def pidpole_server(prefix: str, broker_url: str = "", **extra):
     env = service_env(f"sqlite:///{db}", broker_url, **extra)
     subprocess.run([*PIDPOLE, "migrate"], env=env, cwd=root, check=True, capture_output=True)
     server = subprocess.Popen(
-        [*PIDPOLE, "serve", "--port", str(port)],
+        [*PIDPOLE, "serve", "--port", str(port), "--workers", str(workers)],
         env=env,
         cwd=root,
         stdout=subprocess.DEVNULL,

@@ -48,7 +48,7 @@ def _stats(values: list[float]) -> dict[str, float]:
 
 
 def _measure(args: argparse.Namespace, broker: str, prefix: str, report: dict[str, object]) -> None:
-    with pidpole_server("pidpole-submit-", broker, queue_prefix=prefix,
+    with pidpole_server("pidpole-submit-", broker, args.workers, queue_prefix=prefix,
                         max_active_jobs_per_key=10**6,
                         max_active_samples_per_key=10**15) as base:  # fmt: skip
         with httpx.Client(base_url=base, timeout=30) as h:
@@ -93,6 +93,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--requests", type=int, default=400, help="of each kind, one client (400)")
     ap.add_argument("--clients", type=int, default=20, help="concurrent clients (20)")
+    ap.add_argument("--workers", type=int, default=1, help="server processes (1)")
     ap.add_argument("--json", action="store_true", help="print the figures as JSON")
     args = ap.parse_args(argv)
 

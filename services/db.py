@@ -21,6 +21,18 @@ def normalise_url(url: str) -> str:
     return url
 
 
+def sqlite_file(url: str) -> str | None:
+    """The database file of a SQLite URL (``None``: another database, or SQLite in memory).
+
+    >>> sqlite_file("sqlite:////var/lib/pidpole/jobs.db"), sqlite_file("sqlite://")
+    ('/var/lib/pidpole/jobs.db', None)
+    """
+    if not url.startswith("sqlite"):
+        return None
+    database = make_url(url).database
+    return None if database in (None, "", ":memory:") else database
+
+
 _ENGINES: dict[str, Engine] = {}  # the most recently made last
 _LOCK = threading.Lock()
 _KEEP = 8
@@ -88,8 +100,7 @@ class Checkpointer:
     def __init__(self, url: str, interval: float = 0.5):
         self.url = normalise_url(url)
         self.interval = interval
-        database = make_url(self.url).database
-        self.enabled = self.url.startswith("sqlite") and database not in (None, "", ":memory:")
+        self.enabled = sqlite_file(self.url) is not None
         self._periodic = Periodic("pidpole-checkpointer", interval, self._tick)
 
     def checkpoint(self) -> tuple[int, int, int]:

@@ -5,11 +5,14 @@ Errors are typed (:mod:`pidpole.services.errors`): the API maps them to 422, 429
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import functools
+import hashlib
+import os
 import threading
 from collections import defaultdict
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -19,7 +22,7 @@ from sqlalchemy.orm import Session
 from pidpole_core.exceptions import DataError, OptionError
 from pidpole_core.fleet import LoopData, fleet_steps
 
-from .db import dialect_insert
+from .db import dialect_insert, sqlite_file
 from .dispatch import Dispatcher
 from .errors import InvalidRequest, QueueUnavailable, TooManyActive
 from .jobs import fail_job, insert_jobs, new_job
@@ -30,6 +33,11 @@ from .settings import Settings
 from .studies import create_study, fail_study
 from .units import Unit, add_dispatch_rows
 
+try:
+    import fcntl
+except ImportError:  # not POSIX: SQLite's own busy wait between processes
+    fcntl = None  # type: ignore[assignment]
+
 
 def _check_samples(samples: int, settings: Settings) -> None:
     if samples > settings.max_samples:
@@ -39,13 +47,48 @@ def _check_samples(samples: int, settings: Settings) -> None:
 
 
 _ADMISSIONS: dict[str, threading.Lock] = defaultdict(threading.Lock)
+#: per SQLite file and key, this process's descriptor of the key's lock file, and its pid
+_LOCK_FILES: dict[tuple[str, str], tuple[int, int]] = {}
 
 
-def _admission(owner: str | None) -> threading.Lock:
-    """This process's lock of a key's admissions. The database's lock (:func:`_admit`) makes
-    the limits hold across processes; this one makes the submitters of one process wait in
-    turn instead of in SQLite's busy-wait sleeps (which gave a 2 s p99 in a burst of 20)."""
-    return _ADMISSIONS[owner or ""]
+@contextlib.contextmanager
+def _admission(url: str, owner: str | None) -> Iterator[None]:
+    """A key's admissions one at a time: this process's lock of the key and, on a SQLite
+    file, the processes' lock of it (``flock`` of a file beside the database). The database's
+    lock (:func:`_admit`) makes the limits hold across processes; these make submitters wait
+    in turn, woken when the lock is free, instead of in SQLite's busy-wait sleeps (which gave
+    a 2 s p99 in a burst of 20 in one process, 0.7 s across two ``--workers``)."""
+    key = owner or ""
+    with _ADMISSIONS[key]:
+        fd = _lock_file(url, key)
+        if fd is None:
+            yield
+            return
+        fcntl.flock(fd, fcntl.LOCK_EX)  # releases the interpreter while it waits
+        try:
+            yield
+        finally:
+            fcntl.flock(fd, fcntl.LOCK_UN)
+
+
+def _lock_file(url: str, key: str) -> int | None:
+    """This process's descriptor of ``key``'s lock file beside the SQLite database of
+    ``url`` (called holding the key's thread lock), ``None`` for other databases or where no
+    such file can be made (then SQLite's own wait)."""
+    database = sqlite_file(url) if fcntl is not None else None
+    if database is None:
+        return None
+    held = _LOCK_FILES.get((database, key))
+    if held is not None and held[1] == os.getpid():
+        return held[0]
+    # one file per key (its hash: a key may be anything), as SQLite's -wal and -shm are
+    name = f"{database}-admission-{hashlib.sha256(key.encode()).hexdigest()[:16]}"
+    try:
+        fd = os.open(name, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o600)
+    except OSError:
+        return None
+    _LOCK_FILES[(database, key)] = (fd, os.getpid())  # a forked child opens its own
+    return fd
 
 
 @functools.cache
@@ -277,7 +320,7 @@ def submit_job(
                 waiting.busy = True
         if lead:  # this thread admits every job waiting now, its own among them
             try:
-                with _admission(owner):
+                with _admission(settings.database_url, owner):
                     with waiting.changed:
                         batch, waiting.jobs = waiting.jobs, []
                     _admit_jobs(session, settings, owner, batch)
@@ -322,7 +365,7 @@ def submit_study(
         )
     samples = study_in.samples * len(study_in.named_plants())
     ids: dict[Unit, str] = {}
-    with _admission(owner):
+    with _admission(settings.database_url, owner):
         try:
             _admit(session, Study, owner, settings, samples, retry_after=30)
             study, jobs = create_study(session, study_in, owner, settings.shard_samples)
@@ -358,7 +401,7 @@ def _submit_run(
     """Admit a run of ``kind`` against the key's limits (``config["budget"]`` samples), store
     it with its first batch, commit, queue the batch's units."""
     ids: dict[Unit, str] = {}
-    with _admission(owner):
+    with _admission(settings.database_url, owner):
         try:
             _admit(session, Run, owner, settings, config["budget"], retry_after=retry_after)
             run = create_run(session, kind, request, config, owner, first=first)

@@ -100,7 +100,7 @@ def _pile_up(settings, dispatcher, samples, monkeypatch, owner=None, during=None
     monkeypatch.setattr(submission, "_admit_jobs", recording)
     outcomes: list[object] = [None] * len(samples)
     threads = []
-    with submission._admission(owner):
+    with submission._admission(settings.database_url, owner):
         for i in range(len(samples)):  # one at a time: their order in the queue is i
             threads.append(_submitter(settings, dispatcher, samples[i], owner, outcomes, i))
             _until(lambda n=i + 1: len(_waiting(settings, owner)) == n, "not queued")
@@ -216,7 +216,7 @@ def test_a_batch_answers_without_waiting_for_the_admission_lock(sqlite_url, monk
     taken, release = threading.Event(), threading.Event()
 
     def hold() -> None:
-        with submission._admission(None):
+        with submission._admission(sqlite_url, None):
             taken.set()
             release.wait(60)
 
