@@ -79,7 +79,10 @@ class Offload:
         return value
 
     def shutdown(self) -> None:
+        """Stop the pool's processes and wait until they have exited. Not left to the exit
+        handlers: on SIGTERM uvicorn stops the app, then raises the signal again, which ends
+        the process without them, and the pool's processes outlived it (orphans)."""
         with self._lock:
-            if self._pool is not None:
-                self._pool.shutdown(wait=False, cancel_futures=True)
-                self._pool = None
+            pool, self._pool = self._pool, None
+        if pool is not None:  # idle by now: the server answered its requests first
+            pool.shutdown(wait=True, cancel_futures=True)

@@ -8,6 +8,8 @@ the insert of the job, its shards and their task rows, the commit and the publis
 from this process: with one client, ``/healthz`` and ``POST /v1/jobs`` alternate, so the two
 see the same machine; with ``--clients`` threads at once, each phase in turn. Printed: medians
 and p99 of both and the ratios POST / healthz; the target is a median ratio <= 3.
+``--workers 2`` serves both from two processes (``pidpole serve --workers``): with many
+clients a submission, mostly Python, is bound by the one core a process runs it on.
 """
 
 from __future__ import annotations

@@ -6,7 +6,10 @@ wait for each other on a lock file (``flock``) rather than in SQLite's busy-wait
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
+import os
+import signal
 import subprocess
 import sys
 import threading
@@ -157,3 +160,50 @@ def test_no_lock_file_beside_other_databases(tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == [
         f"jobs.db-admission-{hashlib.sha256(b'k').hexdigest()[:16]}"
     ]
+
+
+def _descendants(pid: int) -> list[int]:
+    out, todo = [], [pid]
+    while todo:
+        for child in _children(todo.pop()):
+            out.append(child)
+            todo.append(child)
+    return out
+
+
+def test_sigterm_leaves_no_process_behind(sqlite_url):
+    # a fit started the fit process (and multiprocessing's resource tracker); on SIGTERM
+    # (docker stop, systemd) uvicorn ends by raising the signal again, without exit handlers:
+    # the app's shutdown itself must stop them (they were left running, parented to init)
+    port = free_port()
+    server = subprocess.Popen([*PIDPOLE, "serve", "--port", str(port)], env=service_env(sqlite_url),
+                              cwd=ROOT, stdout=subprocess.DEVNULL,
+                              stderr=subprocess.DEVNULL)  # fmt: skip
+    base = f"http://127.0.0.1:{port}"
+    started: list[int] = []
+    try:
+        deadline = time.monotonic() + 60
+        while not _answers(base):
+            assert server.poll() is None and time.monotonic() < deadline, "did not start"
+            time.sleep(0.2)
+        log = (ROOT / "docs" / "examples" / "steptest.csv").read_bytes()
+        answer = httpx.post(f"{base}/v1/identify", content=log, timeout=60,
+                            params={"time": "time_s", "input": "CV", "output": "PV"},
+                            headers={"content-type": "text/csv"})  # fmt: skip
+        assert answer.status_code == 200, answer.text
+        started += _descendants(server.pid)
+        assert started  # the fit process at least
+        server.send_signal(signal.SIGTERM)
+        server.wait(30)
+        deadline = time.monotonic() + 10
+        while (alive := [p for p in started if Path(f"/proc/{p}").exists()]) and (
+            time.monotonic() < deadline
+        ):
+            time.sleep(0.1)
+        assert alive == []
+    finally:
+        if server.poll() is None:
+            server.kill()
+        for p in started:  # whatever the test found, never left running
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(p, signal.SIGKILL)

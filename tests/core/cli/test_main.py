@@ -93,3 +93,19 @@ def test_the_progress_of_a_design_to_a_target_names_the_filter(monkeypatch, caps
     assert main(["design", "--plant", "G5", "--samples", "200000"]) == 0
     err = capsys.readouterr().err
     assert "pidpole: sampling: " in err and "target filter" not in err
+
+
+def test_a_reader_that_goes_away_gets_no_traceback():
+    # `pidpole identify ... --json | head -c 1`: the pipe closes before the document is written
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    log = Path(__file__).resolve().parents[3] / "docs" / "examples" / "steptest.csv"
+    command = [sys.executable, "-m", "pidpole_core.cli", "identify", str(log), "--time", "time_s",
+               "--input", "CV", "--output", "PV", "--json"]  # fmt: skip
+    proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    assert proc.stdout is not None and proc.stderr is not None
+    proc.stdout.close()
+    assert proc.wait(120) == 1
+    assert proc.stderr.read() == b""
