@@ -27,10 +27,17 @@ def add_commands(sub: Any) -> None:
         "--from-design",
         metavar="DOC.json",
         help="take the controller of a 'pidpole design --json' or 'compare --json' document "
-        "(its --pole-type robust controller) or of a 'certify --json' document (the certified "
-        "one)",
+        "(the one it recommends, or its --pole-type robust controller) or of a 'certify "
+        "--json' document (the certified one)",
     )
-    x.add_argument("--pole-type", choices=POLE_TYPES, default="real", help="with --from-design")
+    x.add_argument(
+        "--pole-type",
+        choices=(RECOMMENDED, *POLE_TYPES),
+        default=RECOMMENDED,
+        help="with --from-design: the controller the design recommends (default: the robust "
+        "design or classical rule that meets its Ms target best), or its robust controller "
+        "of this pole type",
+    )
     x.add_argument("--plant", metavar="NAME", help="the plant, named in the code's header")
     x.add_argument(
         "--model", metavar="MODEL.json", help="the identified model, named in the code's header"
@@ -65,6 +72,10 @@ def add_commands(sub: Any) -> None:
         help="instead of code: u for each row of a CSV with columns setpoint, measurement",
     )
     x.set_defaults(func=cmd_export)
+
+
+#: ``--pole-type``'s default: the controller the design document recommends
+RECOMMENDED = "recommended"
 
 
 def _plant_text(plant: dict[str, Any]) -> str:
@@ -144,7 +155,20 @@ def _from_document(
             certified = (bool(doc["certified"]), None if not filt else float(filt["Tf"]))
         else:
             design = doc.get("design", doc)  # a comparison holds its design
-            g, plant = design["robust"][pole_type], design.get("plant") or {}
+            plant = design.get("plant") or {}
+            if pole_type == RECOMMENDED:
+                rec = doc.get("recommended") or design.get("recommended") or {}
+                if rec.get("gains") is None:
+                    why = rec.get("reason", "the document has no recommendation")
+                    raise UsageError(
+                        f"--from-design: no controller is recommended ({why}); choose one "
+                        "with --pole-type complex, real or mixed"
+                    )
+                g = rec["gains"]
+                print(f"pidpole: exporting {rec.get('controller')}, the controller the design "
+                      "recommends (--pole-type for a robust one)", file=sys.stderr)  # fmt: skip
+            else:
+                g = design["robust"][pole_type]
             if g is None:
                 raise UsageError(f"--from-design: the design has no {pole_type} controller")
         gains = (float(g["Kp"]), float(g["Ki"]), float(g["Kd"]))

@@ -172,6 +172,22 @@ def test_the_command_line_writes_code_and_simulates_the_reference(tmp_path):
     st = run("export", "--from-design", str(design), "--ts", "0.1", "--filter-n", "10",
              "--format", "st")  # fmt: skip
     assert st.returncode == 0 and "(* plant: G5 (K 1, L 1, T 1, zeta 1) *)" in st.stdout
+    # by default the controller the design recommends (SIMC here), else the robust one named
+    doc = json.loads(design.read_text())
+    chosen = {None: doc["recommended"]["gains"], "real": doc["robust"]["real"]}
+    assert chosen[None] != chosen["real"]
+    said = {}
+    for pole_type, g in chosen.items():
+        which = [] if pole_type is None else ["--pole-type", pole_type]
+        sim = run("export", "--from-design", str(design), *which, "--ts", "0.1", "--filter-n",
+                  "10", "--simulate", str(data))  # fmt: skip
+        assert sim.returncode == 0, sim.stderr
+        want = DiscretePid.design((g["Kp"], g["Ki"], g["Kd"]), Ts=0.1, N=10).simulate(r, y)
+        np.testing.assert_array_equal([float(v) for v in sim.stdout.split()], want)
+        said[pole_type] = sim.stderr
+    assert doc["recommended"]["controller"] == "SIMC"
+    assert "exporting SIMC, the controller the design recommends" in said[None]
+    assert "exporting" not in said["real"]
     assert_usage_error(run("export", "--ts", "0.1"), "--gains")
     unfiltered = ["export", "--gains", *map(str, GAINS), "--discretization", "forward"]
     assert_usage_error(run(*unfiltered, "--ts", "0.1"), "filter")
