@@ -72,9 +72,22 @@ def _cmd_serve(args: argparse.Namespace) -> int:
     if args.workers == 1:
         uvicorn.run(create_app(settings), host=args.host, port=args.port, log_level="info")
         return 0
-    # uvicorn starts each process from an import string; they read their settings from the
+    return _serve_processes(args, settings.allowed_hosts)
+
+
+def _serve_processes(args: argparse.Namespace, allowed_hosts: str) -> int:
+    """``--workers`` processes under uvicorn's supervisor (what ``uvicorn.run`` does with
+    workers, but with its outcome): 3 when a process failed to start, as one process says."""
+    from uvicorn import Config
+    from uvicorn.config import STARTUP_FAILURE
+    from uvicorn.supervisors import Multiprocess
+
+    # each process is started from an import string and reads its settings from the
     # environment, the host added above with them
-    os.environ["PIDPOLE_ALLOWED_HOSTS"] = settings.allowed_hosts
-    uvicorn.run("pidpole.api.main:app_from_environment", factory=True, workers=args.workers,
-                host=args.host, port=args.port, log_level="info")  # fmt: skip
-    return 0
+    os.environ["PIDPOLE_ALLOWED_HOSTS"] = allowed_hosts
+    config = Config("pidpole.api.main:app_from_environment", factory=True, host=args.host,
+                    port=args.port, workers=args.workers, log_level="info")  # fmt: skip
+    supervisor = Multiprocess(config, sockets=[config.bind_socket()])
+    supervisor.run()
+    failed = any(p.exitcode == STARTUP_FAILURE for p in supervisor.processes)
+    return STARTUP_FAILURE if failed else 0

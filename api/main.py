@@ -5,6 +5,10 @@ from __future__ import annotations
 import asyncio
 import gc
 import logging
+import os
+import signal
+import threading
+import time
 from collections.abc import AsyncIterator
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import asynccontextmanager
@@ -106,8 +110,28 @@ def database_problem(exc: BaseException) -> str:
 
 def app_from_environment() -> FastAPI:
     """The app of one process of ``pidpole serve --workers N`` (uvicorn's factory, called in
-    each process it starts): :func:`create_app` with the settings of the environment."""
-    return create_app(get_settings())
+    each process it starts): :func:`create_app` with the settings of the environment. The
+    process stops itself (SIGTERM: its app shuts down) when the supervising process is gone,
+    killed say; a process that cannot build the app ends with uvicorn's start-up failure, which
+    stops the supervisor (any other status, it starts the process again, for ever)."""
+    from uvicorn.config import STARTUP_FAILURE
+
+    try:
+        app = create_app(get_settings())
+    except Exception:
+        log.exception("the app could not be built")
+        raise SystemExit(STARTUP_FAILURE) from None
+    threading.Thread(target=_stop_when_orphaned, args=(os.getppid(),), daemon=True,
+                     name="pidpole-parent-watch").start()  # fmt: skip
+    return app
+
+
+def _stop_when_orphaned(parent: int, interval: float = 1.0) -> None:
+    # uvicorn's processes do not watch their supervisor: killed, it left them serving the port
+    while os.getppid() == parent:
+        time.sleep(interval)
+    log.warning("the supervising process %d is gone: stopping", parent)
+    os.kill(os.getpid(), signal.SIGTERM)
 
 
 def create_app(settings: Settings | None = None, *, migrate: bool | None = None) -> FastAPI:

@@ -45,6 +45,13 @@ def _timed(h: httpx.Client, method: str, path: str, **kw) -> float:
     return dt
 
 
+def _warm(base: str) -> None:
+    with httpx.Client(base_url=base, timeout=60) as h:
+        for _ in range(5):
+            _timed(h, "GET", "/healthz")
+            _timed(h, "POST", "/v1/jobs", json=BODY)
+
+
 def _stats(values: list[float]) -> dict[str, float]:
     return {"median_ms": 1e3 * statistics.median(values), "p99_ms": 1e3 * percentile(values, 0.99)}
 
@@ -53,10 +60,14 @@ def _measure(args: argparse.Namespace, broker: str, prefix: str, report: dict[st
     with pidpole_server("pidpole-submit-", broker, args.workers, queue_prefix=prefix,
                         max_active_jobs_per_key=10**6,
                         max_active_samples_per_key=10**15) as base:  # fmt: skip
+        # warm: connections, statement caches, the producer's, in every server process (a
+        # connection is one process's: one client would warm one of them)
+        warm = [threading.Thread(target=_warm, args=(base,)) for _ in range(args.clients)]
+        for t in warm:
+            t.start()
+        for t in warm:
+            t.join()
         with httpx.Client(base_url=base, timeout=30) as h:
-            for _ in range(20):  # warm: connections, statement caches
-                _timed(h, "GET", "/healthz")
-                _timed(h, "POST", "/v1/jobs", json=BODY)
             health, post = [], []
             for _ in range(args.requests):
                 health.append(_timed(h, "GET", "/healthz"))

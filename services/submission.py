@@ -11,6 +11,7 @@ import functools
 import hashlib
 import os
 import threading
+import time
 from collections import defaultdict
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
@@ -47,8 +48,9 @@ def _check_samples(samples: int, settings: Settings) -> None:
 
 
 _ADMISSIONS: dict[str, threading.Lock] = defaultdict(threading.Lock)
-#: per SQLite file and key, this process's descriptor of the key's lock file, and its pid
-_LOCK_FILES: dict[tuple[str, str], tuple[int, int]] = {}
+#: seconds an admission waits for another process's before it goes on without (SQLite's
+#: own busy wait then decides, as long: the engine's timeout)
+LOCK_WAIT = 30.0
 
 
 @contextlib.contextmanager
@@ -56,39 +58,52 @@ def _admission(url: str, owner: str | None) -> Iterator[None]:
     """A key's admissions one at a time: this process's lock of the key and, on a SQLite
     file, the processes' lock of it (``flock`` of a file beside the database). The database's
     lock (:func:`_admit`) makes the limits hold across processes; these make submitters wait
-    in turn, woken when the lock is free, instead of in SQLite's busy-wait sleeps (which gave
-    a 2 s p99 in a burst of 20 in one process, 0.7 s across two ``--workers``)."""
+    in turn, at most a few milliseconds late, instead of in SQLite's busy-wait sleeps (which
+    gave a 2 s p99 in a burst of 20 in one process, 0.7 s across two ``--workers``)."""
     key = owner or ""
     with _ADMISSIONS[key]:
         fd = _lock_file(url, key)
-        if fd is None:
-            yield
-            return
-        fcntl.flock(fd, fcntl.LOCK_EX)  # releases the interpreter while it waits
         try:
+            if fd is not None:
+                _lock(fd, LOCK_WAIT)  # or, not taken, SQLite's own wait
             yield
         finally:
-            fcntl.flock(fd, fcntl.LOCK_UN)
+            if fd is not None:
+                os.close(fd)  # which unlocks it too
 
 
 def _lock_file(url: str, key: str) -> int | None:
-    """This process's descriptor of ``key``'s lock file beside the SQLite database of
-    ``url`` (called holding the key's thread lock), ``None`` for other databases or where no
-    such file can be made (then SQLite's own wait)."""
+    """A new descriptor of ``key``'s lock file beside the SQLite database of ``url``
+    (``None`` for other databases or where no such file can be made: then SQLite's own
+    wait). Opened for each admission: a file removed meanwhile is made again, and no
+    descriptor outlives its admission (in a forked child, say)."""
     database = sqlite_file(url) if fcntl is not None else None
     if database is None:
         return None
-    held = _LOCK_FILES.get((database, key))
-    if held is not None and held[1] == os.getpid():
-        return held[0]
     # one file per key (its hash: a key may be anything), as SQLite's -wal and -shm are
     name = f"{database}-admission-{hashlib.sha256(key.encode()).hexdigest()[:16]}"
     try:
-        fd = os.open(name, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o600)
+        return os.open(name, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o600)
     except OSError:
         return None
-    _LOCK_FILES[(database, key)] = (fd, os.getpid())  # a forked child opens its own
-    return fd
+
+
+def _lock(fd: int, wait: float) -> bool:
+    """``flock`` ``fd`` within ``wait`` seconds, polling (a blocking ``flock`` cannot time
+    out: a stopped holder would hold every other process's submissions for ever); False when
+    it could not (busy that long, or a file system without locks), then go on without."""
+    deadline, pause = time.monotonic() + wait, 2e-4
+    while True:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            return True
+        except BlockingIOError:
+            if time.monotonic() >= deadline:
+                return False
+            time.sleep(pause)
+            pause = min(2 * pause, 2e-3)  # the lock is held for a transaction: milliseconds
+        except OSError:  # no locks on this file system (some network ones)
+            return False
 
 
 @functools.cache
