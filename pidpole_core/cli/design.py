@@ -7,6 +7,8 @@ import math
 import sys
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
+
 if TYPE_CHECKING:
     from ..tuning.pipeline import DesignResult
 
@@ -149,8 +151,11 @@ def run_design(args: argparse.Namespace, plant: SOPTD) -> DesignResult:
             bars[-1].close()
 
 
-def format_design(result: DesignResult) -> str:
+def format_design(result: DesignResult, notes: list[str] | None = None) -> str:
+    """The text of ``pidpole design``; ``notes`` in place of the result's own."""
     doc = result.to_dict()
+    if notes is not None:
+        doc["notes"] = notes
     cfg = result.config
     lines = [
         f"plant   {cfg.plant}",
@@ -314,18 +319,65 @@ def _targets(max_ms: float | None, min_pm: float | None) -> str:
     return ", ".join(parts)
 
 
-def _with_notes(doc: dict[str, Any], args: argparse.Namespace) -> dict[str, Any]:
-    """The document with what the delay floor changed in the plant first in ``notes``."""
-    notes = [*getattr(args, "plant_notes", []), *doc.get("notes", [])]
+def _with_notes(
+    doc: dict[str, Any], args: argparse.Namespace, extra: list[str] | None = None
+) -> dict[str, Any]:
+    """The document with what the delay floor changed in the plant first in ``notes`` and
+    ``extra`` last."""
+    notes = [*getattr(args, "plant_notes", []), *doc.get("notes", []), *(extra or [])]
     return doc | {"notes": notes} if notes else doc
 
 
+def interval_note(args: argparse.Namespace, plant: SOPTD, doc: dict[str, Any]) -> str | None:
+    """For a design of an identified model (``--model``), what the recommended controller
+    does over the model's 95 % intervals (the box :class:`~pidpole_core.certify.Region`
+    encloses them in, its delay floored as the design's was): a note when at one of the
+    plants probed (its corners and centre, true delay) it is unstable or exceeds the
+    recommendation's Ms target. A check of a few plants, not a proof: ``certify`` proves."""
+    import json
+    from dataclasses import replace
+
+    from ..certify import Region, sampled_worst
+    from ..exceptions import OptionError
+
+    rec = doc.get("recommended") or {}
+    path = getattr(args, "model", None)
+    if not path or rec.get("gains") is None:
+        return None
+    try:
+        with open(path, encoding="utf-8") as fh:
+            model = json.load(fh)
+        region = Region.from_intervals(model["structure"], model["ci95"])
+    except (OSError, ValueError, KeyError, TypeError, OptionError):
+        return None  # no intervals (a reduced model, say) or unbounded ones
+    floor = max(region.L[0], plant.L if getattr(args, "plant_notes", []) else 0.0)
+    region = replace(region, L=(floor, max(floor, region.L[1])))
+    g = rec["gains"]
+    worst = float(sampled_worst(region, np.array([g["Kp"], g["Ki"], g["Kd"]]))[0])
+    target = (rec.get("target") or {}).get("Ms")
+    name, hint = rec.get("controller"), f"pidpole certify --model {path} --region ci95"
+    where = (f"within the model's 95 % intervals (L {region.L[0]:.4g} to {region.L[1]:.4g} s, "
+             f"K {region.K[0]:.4g} to {region.K[1]:.4g}, T {region.T[0]:.4g} to "
+             f"{region.T[1]:.4g} s)")  # fmt: skip
+    if not math.isfinite(worst):
+        return (f"the recommended {name} is UNSTABLE for some plant {where}: a controller for "
+                f"what the data allow is certified by `{hint}`")  # fmt: skip
+    if target is not None and worst > target:
+        return (f"the recommended {name} reaches Ms {worst:.3g} > {target:g} {where}: a "
+                f"controller within the target there is certified by `{hint}`")  # fmt: skip
+    return None
+
+
 def cmd_design(args: argparse.Namespace) -> int:
-    result = run_design(args, plant_from_args(args))
+    plant = plant_from_args(args)
+    result = run_design(args, plant)
+    doc = result.to_dict()
+    checked = interval_note(args, plant, doc)
+    extra = [checked] if checked else []
     if args.json:
-        print_json(_with_notes(result.to_dict(), args))
-    else:
-        print(format_design(result))
+        print_json(_with_notes(doc, args, extra))
+    else:  # the delay floor's note is on stderr already
+        print(format_design(result, [*doc.get("notes", []), *extra]))
     return 0
 
 
@@ -339,10 +391,12 @@ def cmd_compare(args: argparse.Namespace) -> int:
         doc = compare(plant, result, seed=args.seed, simc_tau_c=simc_tau_c)
     except ValueError as exc:
         raise UsageError.of(exc) from None
+    checked = interval_note(args, plant, doc)
+    extra = [checked] if checked else []
     if args.json:
-        print_json(_with_notes(doc, args))
+        print_json(_with_notes(doc, args, extra))
         return 0
-    print(format_comparison(plant, doc))
+    print(format_comparison(plant, doc | {"notes": [*doc.get("notes", []), *extra]}))
     return 0
 
 

@@ -256,3 +256,60 @@ def test_the_text_says_when_the_controller_is_the_kept_point_nearest_the_centroi
         row = next(ln.split() for ln in text[at:] if ln.strip().startswith(f"{pt} "))
         assert row[-1] == ("nearest" if r["robust_source"] == "nearest_kept_point" else "centroid")
     assert sum("this is the kept point nearest to it" in ln for ln in text) == 3
+
+
+def _closed_loop_poles(plant, gains, delay_order=10):
+    """Closed-loop poles of the PID on ``plant`` by python-control, the delay a Padé
+    approximant of ``delay_order`` (an independent computation)."""
+    import control
+
+    kp, ki, kd = gains
+    w0 = 1.0 / plant["T"]
+    g = control.tf([plant["K"]], [1.0, 2 * plant["zeta"] * w0, w0 * w0])
+    num, den = control.pade(plant["L"], delay_order)
+    c = control.tf([kd, kp, ki], [1.0, 0.0])
+    return control.feedback(c * g * control.tf(num, den), 1).poles()
+
+
+def test_the_recommendation_is_checked_over_a_models_intervals(tmp_path):
+    # the TCLab heater (a real log) has no measurable delay, but the 95 % interval of its
+    # delay reaches ~2 s; SIMC, recommended for the floored delay (0.5 s), is unstable at the
+    # interval's far end: the document says so (python-control confirms the instability)
+    from tests.helpers import external
+
+    model = tmp_path / "heater.json"
+    log = external("kantor_step-test-data.csv")
+    ident = run("identify", str(log), "--time", "Time", "--input", "Q1", "--output", "T1",
+                "--json")  # fmt: skip
+    assert ident.returncode == 0, ident.stderr
+    model.write_text(ident.stdout)
+    out = run("design", "--model", str(model), "--samples", "20000", "--seed", "1", "--json")
+    assert out.returncode == 0, out.stderr
+    doc, m = json.loads(out.stdout), json.loads(ident.stdout)
+    said = [n for n in doc["notes"] if "95 % intervals" in n]
+    assert len(said) == 1
+    assert f"the recommended {doc['recommended']['controller']} is UNSTABLE" in said[0]
+    assert f"pidpole certify --model {model} --region ci95" in said[0]
+    g = doc["recommended"]["gains"]
+    gains = (g["Kp"], g["Ki"], g["Kd"])
+    far = dict(doc["plant"], L=m["ci95"]["L"][1])
+    assert max(_closed_loop_poles(far, gains).real) > 0
+    assert max(_closed_loop_poles(doc["plant"], gains).real) < 0  # as designed: stable
+    text = run("compare", "--model", str(model), "--samples", "20000", "--seed", "1")
+    assert "is UNSTABLE for some plant within the model's 95 % intervals" in text.stdout
+
+
+def test_no_note_where_the_recommendation_holds_over_the_intervals(tmp_path):
+    # the example log's model: its recommended controller stays stable and within Ms 2 at
+    # the plants probed
+    from pathlib import Path
+
+    log = Path(__file__).resolve().parents[3] / "docs" / "examples" / "steptest.csv"
+    ident = run("identify", str(log), "--time", "time_s", "--input", "CV", "--output", "PV",
+                "--json")  # fmt: skip
+    model = tmp_path / "model.json"
+    model.write_text(ident.stdout)
+    doc = json.loads(run("design", "--model", str(model), "--samples", "20000", "--seed", "1",
+                         "--json").stdout)  # fmt: skip
+    assert doc["recommended"]["gains"] is not None
+    assert not any("95 % intervals" in n for n in doc.get("notes", []))
