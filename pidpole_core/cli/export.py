@@ -5,11 +5,13 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import math
 import shlex
 import sys
 from typing import Any
 
 from ..choices import ANTI_WINDUP, DISCRETIZATIONS, EXPORT_NAME, POLE_TYPES, TIME_UNITS
+from ..plants.plant import SOPTD
 from ._args import UsageError, add_gains_argument, gains_from_args
 
 
@@ -87,10 +89,13 @@ def _plant_text(plant: dict[str, Any]) -> str:
 Gains = tuple[float, float, float]
 
 
-def _gains(args: argparse.Namespace) -> tuple[Gains, str | None, float | None, list[str]]:
-    """The gains, the plant's text for the header, a certified filter's Tf and what to warn
-    of."""
+def _gains(
+    args: argparse.Namespace,
+) -> tuple[Gains, str | None, float | None, list[str], dict[str, Any]]:
+    """The gains, the plant's text for the header, a certified filter's Tf, what to warn of
+    and the plant's parameters (empty when none is named)."""
     plant: str | None = None
+    params: dict[str, Any] = {}
     if args.model is not None or args.plant is not None:
         from ..plants.delay_floor import model_plant
         from ..plants.plant import test_bench
@@ -101,11 +106,13 @@ def _gains(args: argparse.Namespace) -> tuple[Gains, str | None, float | None, l
             bench = {k.lower(): v for k, v in test_bench().items()}
             if args.plant.strip().lower() not in bench:
                 raise UsageError(f"unknown plant {args.plant!r}; choose one of G1..G9")
-            plant = _plant_text(bench[args.plant.strip().lower()].to_dict())
+            params = bench[args.plant.strip().lower()].to_dict()
+            plant = _plant_text(params)
         else:
             try:
                 with open(args.model, encoding="utf-8") as fh:
-                    plant = _plant_text(model_plant(json.load(fh)).to_dict())
+                    params = model_plant(json.load(fh)).to_dict()
+                    plant = _plant_text(params)
             except OSError as exc:
                 raise UsageError(f"--model {args.model}: {exc.strerror or exc}") from None
             except (ValueError, KeyError, TypeError) as exc:
@@ -113,7 +120,7 @@ def _gains(args: argparse.Namespace) -> tuple[Gains, str | None, float | None, l
     if args.from_design is not None:
         if args.gains is not None:
             raise UsageError("give --gains or --from-design, not both")
-        gains, named, certified = _from_document(args.from_design, args.pole_type)
+        gains, named, certified, designed = _from_document(args.from_design, args.pole_type)
         tf, notes = None, []
         if certified is not None:  # a certificate holds for its own controller, filter too
             ok, filt = certified
@@ -134,17 +141,18 @@ def _gains(args: argparse.Namespace) -> tuple[Gains, str | None, float | None, l
                     "filter given here is not covered by it (certify with --filter-n)"
                 )
             tf = filt
-        return gains, plant or named, tf, notes
+        # the plant the controller was designed for (its delay floored, say), else the model
+        return gains, plant or named, tf, notes, designed or params
     if args.gains is None:
         raise UsageError("give --gains KP KI KD or --from-design DOC.json")
-    return gains_from_args(args), plant, None, []
+    return gains_from_args(args), plant, None, [], params
 
 
 def _from_document(
     path: str, pole_type: str
-) -> tuple[Gains, str, tuple[bool, float | None] | None]:
-    """The controller of a design, comparison or certification document, its plant and, for
-    a certification, ``(certified, the filter's Tf or None)``."""
+) -> tuple[Gains, str, tuple[bool, float | None] | None, dict[str, Any]]:
+    """The controller of a design, comparison or certification document, its plant's text,
+    for a certification ``(certified, the filter's Tf or None)``, and the plant."""
     certified: tuple[bool, float | None] | None = None
     try:
         with open(path, encoding="utf-8") as fh:
@@ -178,13 +186,38 @@ def _from_document(
         raise UsageError(
             f"--from-design {path}: not a design, comparison or certification document ({exc})"
         ) from None
-    return gains, _plant_text(plant), certified
+    return gains, _plant_text(plant), certified, plant
+
+
+def sampling_note(params: dict[str, Any], gains: Gains, ts: float, tf: float) -> str | None:
+    """What sampling every ``ts`` costs the loop on the plant ``params`` (``K, L, T, zeta``):
+    the hold and the computation delay the controller's output by about ``ts/2``, a phase of
+    ``wgc ts/2`` at the gain crossover; a note when that is more than a third of the phase
+    margin (true delay, :func:`~pidpole_core.analysis.delay.exact_margins`)."""
+    from ..analysis.delay import exact_margins
+
+    try:
+        K, L, T, zeta = (float(params[k]) for k in ("K", "L", "T", "zeta"))
+        plant = SOPTD(K, L, T, zeta)
+        m = exact_margins(plant, gains, Tf=tf)
+    except (KeyError, TypeError, ValueError):
+        return None
+    wgc, pm = float(m["wgc"]), float(m["Pm"])
+    if not (m["stable"] and math.isfinite(wgc) and math.isfinite(pm)) or pm <= 0:
+        return None
+    lost = math.degrees(wgc * ts / 2)
+    if lost <= pm / 3:
+        return None
+    return (f"sampling every Ts = {ts:g} s costs about {lost:.0f} deg of phase at the loop's "
+            f"crossover ({wgc:.3g} rad/s; the hold and the computation delay the output by "
+            f"Ts/2) of its {pm:.0f} deg margin on the plant: sample faster (Ts <= "
+            f"{0.2 / wgc:.3g} s costs 6 deg)")  # fmt: skip
 
 
 def cmd_export(args: argparse.Namespace) -> int:
     from ..implement.export import DiscretePid, export_code
 
-    gains, plant, certified_tf, notes = _gains(args)
+    gains, plant, certified_tf, notes, params = _gains(args)
     try:
         pid = DiscretePid.design(
             gains,
@@ -204,6 +237,8 @@ def cmd_export(args: argparse.Namespace) -> int:
     # what convert says of this discrete controller (an unstable or ringing pole, a filter
     # faster than half the sample period) holds for the exported one
     checked = convert(*gains, Tf=pid.Tf, Ts=pid.Ts, method=pid.method)
+    sampled = sampling_note(params, gains, pid.Ts, pid.Tf) if params else None
+    notes = [*notes, sampled] if sampled else notes  # in the code's header too
     for warning in [*notes, *checked["warnings"], *pid.warnings]:
         text = warning.replace("filter_n or filter_tf", "--filter-n or --filter-tf")
         print(f"pidpole: warning: {text}", file=sys.stderr)

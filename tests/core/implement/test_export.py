@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import math
 import shutil
 import subprocess
 import sys
@@ -395,3 +396,37 @@ def test_a_plant_name_cannot_break_the_code(tmp_path):
     (tmp_path / "h.h").write_text(export_code(pid, "c", plant=plant), encoding="utf-8")
     (tmp_path / "m.c").write_text('#include "h.h"\nint main(void) { return 0; }\n')
     _compile(tmp_path / "m.c")
+
+
+def _crossover(plant, gains, tf):
+    """The gain crossover and phase margin of the filtered PID on ``plant`` by python-control,
+    the delay a Padé(10) approximant (an independent computation)."""
+    import control
+
+    kp, ki, kd = gains
+    w0 = 1.0 / plant.T
+    g = control.tf([plant.K], [1.0, 2 * plant.zeta * w0, w0 * w0])
+    delay = control.tf(*control.pade(plant.L, 10))
+    c = control.tf([kp], [1.0]) + control.tf([ki], [1.0, 0.0]) + control.tf([kd, 0.0], [tf, 1.0])
+    _, pm, _, wgc = control.margin(c * g * delay)
+    return wgc, pm
+
+
+def test_a_sample_time_slow_for_the_loop_is_warned_of():
+    # the hold and the computation delay the output by about Ts/2: wgc Ts/2 of phase lost at
+    # the crossover; warned of (stderr and the code's header) above a third of the margin
+    from pidpole_core import test_bench
+
+    gains = (1.0, 0.5, 0.5)
+    wgc, pm = _crossover(test_bench()["G5"], gains, 0.5 / 1.0 / 10)
+    base = ["export", "--gains", *map(str, gains), "--plant", "G5", "--filter-n", "10"]
+    fast = run(*base, "--ts", "0.05")
+    assert fast.returncode == 0 and "sampling every" not in fast.stderr
+    ts = 3 * pm / math.degrees(wgc)  # loses pm/1.5 at the crossover
+    slow = run(*base, "--ts", f"{ts:.6g}", "--format", "st")
+    assert slow.returncode == 0
+    said = [line for line in slow.stderr.splitlines() if "sampling every" in line]
+    assert len(said) == 1 and f"({wgc:.3g} rad/s;" in said[0]
+    assert f"costs about {math.degrees(wgc * ts / 2):.0f} deg" in said[0]
+    assert f"of its {pm:.0f} deg margin" in said[0]
+    assert "(* warning: sampling every" in slow.stdout
