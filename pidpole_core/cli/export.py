@@ -141,8 +141,10 @@ def _gains(
                     "filter given here is not covered by it (certify with --filter-n)"
                 )
             tf = filt
-        # the plant the controller was designed for (its delay floored, say), else the model
-        return gains, plant or named, tf, notes, designed or params
+        # the plant named (--plant, --model) and the one the controller was designed for,
+        # when they differ (a model's delay floored for the design, say)
+        text = f"{plant}; designed for {named}" if plant and named and plant != named else None
+        return gains, text or plant or named, tf, notes, designed or params
     if args.gains is None:
         raise UsageError("give --gains KP KI KD or --from-design DOC.json")
     return gains_from_args(args), plant, None, [], params

@@ -336,7 +336,8 @@ def test_a_certified_controller_and_its_model_end_in_code(tmp_path):
     model.write_text(json.dumps({"plant": {"name": "TIC-101", "K": 2.0, "L": 0.5, "T": 3.0,
                                            "zeta": 1.2}}))  # fmt: skip
     named = run("export", "--from-design", str(cert), "--model", str(model), "--ts", "0.1")
-    assert "plant: TIC-101 (K 2, L 0.5, T 3, zeta 1.2)" in named.stdout, named.stdout
+    header = "plant: TIC-101 (K 2, L 0.5, T 3, zeta 1.2); designed for G5 (K 1, L 1, T 1, zeta 1)"
+    assert header in named.stdout, named.stdout
     # a certificate with a filter: exported with that filter, another one refused
     made = run("certify", "--plant", "G5", "--K-range", "0.95", "1.05", "--samples", "5000",
                "--filter-n", "10", "--json")  # fmt: skip
