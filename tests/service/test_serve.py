@@ -11,7 +11,7 @@ import contextlib
 import errno
 import hashlib
 import os
-import select
+import selectors
 import signal
 import subprocess
 import sys
@@ -214,7 +214,9 @@ def _holding(url: str) -> subprocess.Popen[str]:
     holder = subprocess.Popen([sys.executable, "-c", _HOLD, url], cwd=ROOT, text=True,
                               stdin=subprocess.PIPE, stdout=subprocess.PIPE)  # fmt: skip
     assert holder.stdout is not None
-    assert select.select([holder.stdout], [], [], 60)[0], "the holder did not start"
+    with selectors.DefaultSelector() as ready:  # epoll: select() takes no fd above 1023
+        ready.register(holder.stdout, selectors.EVENT_READ)
+        assert ready.select(60), "the holder did not start"
     assert holder.stdout.readline().strip() == "held"
     return holder
 
