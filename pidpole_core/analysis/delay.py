@@ -213,8 +213,10 @@ def _loop(plant: SOPTD, gains: Gains, w: ArrayLike, Tf: float = 0.0) -> ComplexA
     Kp, Ki, Kd = gains
     s = 1j * np.asarray(w, dtype=float)
     if Tf == 0.0:
-        return (Kd * s * s + Kp * s + Ki) / s * plant.frequency_response(w)
-    return (Kp + Ki / s + Kd * s / (Tf * s + 1.0)) * plant.frequency_response(w)
+        ideal: ComplexArray = (Kd * s * s + Kp * s + Ki) / s * plant.frequency_response(w)
+        return ideal
+    filtered: ComplexArray = (Kp + Ki / s + Kd * s / (Tf * s + 1.0)) * plant.frequency_response(w)
+    return filtered
 
 
 def _filtered_numerator(gains: Gains, Tf: float) -> Gains:

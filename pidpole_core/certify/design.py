@@ -588,7 +588,8 @@ class _Search:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> _Search:
-        return cls(**(d | {"region": _region(d["region"])}))
+        fields: dict[str, Any] = d | {"region": _region(d["region"])}
+        return cls(**fields)
 
     def tf(self, x: Gains) -> float:
         return _filter_tf(x, self.filter_n, self.filter_tf)

@@ -34,6 +34,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.optimize import least_squares
 
+from .._types import FloatArray
 from ..choices import STRUCTURES
 from ..exceptions import DataError, OptionError
 from .compiled import grid_sse, line_fit, unit_response
@@ -114,24 +115,27 @@ def _poles(structure: str, a: float, b: float) -> tuple[complex, complex] | tupl
 
 def _numpy_unit_response(
     t: np.ndarray, tau: np.ndarray, delta: np.ndarray, poles: tuple[Any, ...]
-) -> np.ndarray:
+) -> FloatArray:
     """Response of a unit-DC-gain lag with one or two ``poles`` to steps ``delta`` at
     ``tau``, at the times ``t``: ``sum_k delta_k s(t - tau_k)``, ``s(x) = 1 - e^{p x}`` for one
     pole, ``1 + c1 e^{p1 x} + c2 e^{p2 x}`` for two (numpy, in segments: the reference of the
     compiled kernel :func:`pidpole_core.plants.compiled.unit_response`)."""
-    steps = np.concatenate([[0.0], np.cumsum(delta)])[np.searchsorted(tau, t, side="right")]
-    out: np.ndarray
+    steps: FloatArray = np.concatenate([[0.0], np.cumsum(delta)])[
+        np.searchsorted(tau, t, side="right")
+    ]
     if len(poles) == 1:
-        out = steps - _mode_sums(poles[0], tau, delta, t)
-        return out
+        one: FloatArray = steps - _mode_sums(poles[0], tau, delta, t)
+        return one
     p1, p2 = poles
     if isinstance(p1, complex):
         c1 = p2 / (p1 - p2)
-        out = steps + 2.0 * np.real(c1 * _mode_sums(p1, tau, delta, t))
-        return out
+        pair: FloatArray = steps + 2.0 * np.real(c1 * _mode_sums(p1, tau, delta, t))
+        return pair
     c1, c2 = p2 / (p1 - p2), p1 / (p2 - p1)
-    out = steps + c1 * _mode_sums(p1, tau, delta, t) + c2 * _mode_sums(p2, tau, delta, t)
-    return out
+    lags: FloatArray = (
+        steps + c1 * _mode_sums(p1, tau, delta, t) + c2 * _mode_sums(p2, tau, delta, t)
+    )
+    return lags
 
 
 #: the response the fits use: the compiled kernel (its numpy twin for the benchmark's baseline)
@@ -140,9 +144,9 @@ _RESPONSE: Any = unit_response
 
 def _unit_response(
     t: np.ndarray, tau: np.ndarray, delta: np.ndarray, poles: tuple[Any, ...]
-) -> np.ndarray:
+) -> FloatArray:
     """:func:`_numpy_unit_response`'s value, by the compiled kernel (one pass, ~5x faster)."""
-    out: np.ndarray = _RESPONSE(t, tau, delta, poles)
+    out: FloatArray = _RESPONSE(t, tau, delta, poles)
     return out
 
 

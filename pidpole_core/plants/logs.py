@@ -410,7 +410,8 @@ def _time_column(
 ) -> np.ndarray:
     first = _cell(rows[0], j, "time", label)
     if _as_number(first, decimal) is not None:
-        return _numbers(rows, j, "time", label, decimal) * SECONDS[unit]
+        seconds: np.ndarray = _numbers(rows, j, "time", label, decimal) * SECONDS[unit]
+        return seconds
     stamps: list[datetime] = []
     for row in rows:
         cell = _cell(row, j, "time", label)

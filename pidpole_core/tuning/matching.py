@@ -20,7 +20,7 @@ that each coefficient is one contiguous vector.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -128,7 +128,7 @@ def _solve_columns(
         if name == "lsq":
             # Unweighted least squares over s^1..s^(r+1) of the monic polynomial; a common
             # scale of the equations does not change the minimiser.
-            num = sum(Bp[k] * residual[k] for k in residual)
+            num = cast(np.ndarray, sum(Bp[k] * residual[k] for k in residual))
             kps[name] = num / float(np.sum(Bp[1 : n - 1] ** 2))
         else:
             k = int(name[1:])

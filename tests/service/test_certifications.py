@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import time
+from typing import Any
 
 import numpy as np
 import pytest
@@ -37,7 +38,7 @@ UNBOUNDED_L = {
     "structure": "overdamped",
     "ci95": {"dc_gain": [0.9, 1.1], "L": [None, 1.2], "tau1": [0.9, 1.1], "tau2": [0.9, 1.1]},
 }
-FAST = dict(sweep_interval=0.5, heartbeat_interval=0.5, heartbeat_timeout=4.0)
+FAST: dict[str, Any] = dict(sweep_interval=0.5, heartbeat_interval=0.5, heartbeat_timeout=4.0)
 
 
 def without_timing(doc):

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import io
 import time
+from typing import Any
 
 import pytest
 from fastapi.testclient import TestClient
@@ -21,7 +22,7 @@ from pidpole_core.serialize import jsonable
 
 from .helpers import Worker, service_env, wait_finished
 
-FAST = dict(sweep_interval=0.5, heartbeat_interval=0.5, heartbeat_timeout=4.0)
+FAST: dict[str, Any] = dict(sweep_interval=0.5, heartbeat_interval=0.5, heartbeat_timeout=4.0)
 OPTIONS = {"samples": 2000}
 
 

@@ -1,6 +1,8 @@
 """Tuning-rule fits: recovery of known polynomials, standard errors that cover the truth at
 the stated rate, agreement with an independent least-squares computation."""
 
+from typing import cast
+
 import numpy as np
 import pytest
 from hypothesis import given
@@ -66,7 +68,7 @@ def test_candidate_selection_by_adjusted_r2():
     x = rng.uniform(0.1, 3.0, 25)
     z = rng.uniform(0.3, 4.0, 25)
     plants = [SOPTD(2.0, xi * 1.5, 1.5, zi) for xi, zi in zip(x, z, strict=True)]
-    curved = sum(TRUE[t] * TERMS[t](x, z) for t in QUAD)
+    curved = cast(np.ndarray, sum(TRUE[t] * TERMS[t](x, z) for t in QUAD))
     straight = 0.8 - 0.5 * x + 0.3 * z
     gains = [
         {"Kp": c / 2.0, "Ki": s / 2.0, "Kd": s / 2.0} for c, s in zip(curved, straight, strict=True)

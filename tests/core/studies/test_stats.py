@@ -1,5 +1,7 @@
 """Hypothesis tests of docs/method.md §14 against hand computations and statsmodels."""
 
+from typing import cast
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -153,8 +155,12 @@ def test_one_way_manova_equals_statsmodels_formula_interface():
     # and with the formulas of multivariate_statistics on the raw SSCP matrices (C = I)
     means = {k: Y[g == k].mean(axis=0) for k in np.unique(g)}
     grand = Y.mean(axis=0)
-    H = sum((g == k).sum() * np.outer(means[k] - grand, means[k] - grand) for k in means)
-    E = sum((Y[g == k] - means[k]).T @ (Y[g == k] - means[k]) for k in means)
+    # (sum()'s type includes its start, 0; the groups are not empty)
+    H = cast(
+        np.ndarray,
+        sum((g == k).sum() * np.outer(means[k] - grand, means[k] - grand) for k in means),
+    )
+    E = cast(np.ndarray, sum((Y[g == k] - means[k]).T @ (Y[g == k] - means[k]) for k in means))
     direct = multivariate_statistics(H, E, q=3, dfe=len(g) - 4)
     for stat in ("pillai", "wilks", "hotelling", "roy"):
         for key in ("value", "F", "df1", "df2", "p"):

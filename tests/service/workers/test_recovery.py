@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import time
 from datetime import timedelta
+from typing import Any
 
 from fastapi.testclient import TestClient
 from sqlalchemy import select
@@ -24,7 +25,7 @@ from pidpole_core.serialize import jsonable
 from ..helpers import Worker, private_redis, proxied_database, service_env, wait_finished
 
 G9 = {"plant": {"name": "G9"}, "seed": 3, "preset": "published"}
-FAST = dict(sweep_interval=0.5, heartbeat_interval=0.5, heartbeat_timeout=4.0)
+FAST: dict[str, Any] = dict(sweep_interval=0.5, heartbeat_interval=0.5, heartbeat_timeout=4.0)
 
 
 def without_timing(doc):
