@@ -17,7 +17,6 @@ from typing import Any
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
-from fastapi_offline import FastAPIOffline
 from sqlalchemy import exc as sa_exc
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.routing import Match
@@ -39,6 +38,7 @@ from .offload import Offload
 from .routes import (
     certifications,
     convert,
+    docs,
     evaluate,
     fleets,
     health,
@@ -157,24 +157,32 @@ def create_app(settings: Settings | None = None, *, migrate: bool | None = None)
         sweeper = Sweeper(dispatcher, settings, lease=not settings.embedded).start()
         checkpointer = Checkpointer(settings.database_url).start()
         # what start-up made lives as long as the process: out of the collector's full passes,
-        # which then scan only what requests allocate (a full pass holds the interpreter)
+        # which then scan only what requests allocate (a full pass holds the interpreter).
+        # Garbage is collected first: frozen, an earlier app's cycles (its engines, their
+        # SQLite files) would stay for good in a process that makes many apps (the tests)
+        gc.collect()
         gc.freeze()
-        yield
-        submitters.shutdown(wait=True)  # the submissions in progress end first
-        sweeper.stop()
-        checkpointer.stop()
-        dispatcher.shutdown()
-        app.state.offload.shutdown()
+        try:
+            yield
+        finally:
+            submitters.shutdown(wait=True)  # the submissions in progress end first
+            sweeper.stop()
+            checkpointer.stop()
+            dispatcher.shutdown()
+            app.state.offload.shutdown()
+            gc.unfreeze()  # this app, once unreachable, is the collector's again
 
-    # the docs pages' scripts and styles are served from the package (fastapi-offline), not
-    # a CDN: /docs and /redoc work with no internet
-    app = FastAPIOffline(
+    app = FastAPI(
         title="pidpole",
         version=__version__,
         summary="Robust PID tuning for SOPTD processes by dominant pole placement",
         lifespan=lifespan,
         # operation ids are the route names: generated clients get readable functions
         generate_unique_id_function=lambda route: route.name,
+        # /docs and /redoc are ours (routes/docs.py): served from the package, no CDN
+        docs_url=None,
+        redoc_url=None,
+        swagger_ui_oauth2_redirect_url=None,
     )
     app.state.settings = settings
     app.state.compute_slots = ComputeSlots(settings.compute_slots)
@@ -250,8 +258,9 @@ def create_app(settings: Settings | None = None, *, migrate: bool | None = None)
         )
 
     routers = [jobs, studies, certifications, fleets, plants, evaluate, identify, convert, rules]
-    routers += [health]
+    routers += [health, docs]
     for router in (r.router for r in [*routers, ui]):
         app.include_router(router)
     app.mount("/ui/static", StaticFiles(directory=ui.STATIC), name="ui-static")
+    app.mount(docs.STATIC_URL, StaticFiles(directory=docs.STATIC), name="static-offline-docs")
     return app

@@ -1,5 +1,6 @@
 """The HTTP service with the embedded executor, on SQLite and on PostgreSQL (real databases)."""
 
+import contextlib
 import csv
 import io
 import json
@@ -667,3 +668,29 @@ def test_a_fit_process_that_dies_is_a_503_and_the_next_request_is_answered(sqlit
         assert dead.status_code == 503 and dead.headers["Retry-After"] == "1"
         again = c.post("/v1/identify", json=body)  # a new pool
         assert again.status_code == 200, again.text
+
+
+def test_an_app_shut_down_is_collected_and_its_database_closed(sqlite_url, tmp_path):
+    """The start-up's gc.freeze() pinned every earlier app's leftovers for good: in the test
+    suite's process, which makes hundreds of apps, the SQLite files of the ones shut down
+    stayed open past 1023 descriptors. Reference: the kernel's own list, /proc/self/fd."""
+    import gc
+    import os
+    import weakref
+
+    def open_files() -> list[str]:
+        names = []
+        for fd in os.listdir("/proc/self/fd"):
+            with contextlib.suppress(OSError):
+                names.append(os.readlink(f"/proc/self/fd/{fd}"))
+        return [n for n in names if n.startswith(str(tmp_path))]
+
+    client = client_for(sqlite_url)
+    with client as c:
+        assert c.get("/healthz").status_code == 200
+        assert open_files()  # the running app's connections (the check can see them)
+    app = weakref.ref(client.app)
+    del client, c
+    gc.collect()
+    assert app() is None
+    assert open_files() == []
