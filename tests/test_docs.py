@@ -36,9 +36,10 @@ def test_readme_python_examples_run_in_order(tmp_path):
 
 
 ROOT = README.parent
-#: a path in the repository, as docstrings, help texts and the README cite them
+#: a path in the repository, as docstrings, help texts and the README cite them (not after
+#: a "/": ``/docs/oauth2-redirect`` is a URL's path)
 CITED = re.compile(
-    r"\b((?:docs|pidpole_core|services|api|workers|tests|benchmarks|scripts)/[\w./-]*\w)"
+    r"(?<![\w/])((?:docs|pidpole_core|services|api|workers|tests|benchmarks|scripts)/[\w./-]*\w)"
 )
 
 
@@ -49,6 +50,7 @@ def cited_paths(text: str) -> set[str]:
 def test_the_citation_finder_sees_paths():
     text = 'see docs/method.md §6 and ``pidpole_core/tuning/pipeline/`` or "scripts/test".'
     assert cited_paths(text) == {"docs/method.md", "pidpole_core/tuning/pipeline", "scripts/test"}
+    assert cited_paths("GET /docs/oauth2-redirect, http://host/api/x") == set()
 
 
 def test_every_cited_file_exists():
