@@ -2,11 +2,14 @@
 
 import contextlib
 import csv
+import gc
 import io
 import json
+import os
 import subprocess
 import sys
 import time
+import weakref
 from dataclasses import replace
 from datetime import datetime
 
@@ -674,9 +677,6 @@ def test_an_app_shut_down_is_collected_and_its_database_closed(sqlite_url, tmp_p
     """The start-up's gc.freeze() pinned every earlier app's leftovers for good: in the test
     suite's process, which makes hundreds of apps, the SQLite files of the ones shut down
     stayed open past 1023 descriptors. Reference: the kernel's own list, /proc/self/fd."""
-    import gc
-    import os
-    import weakref
 
     def open_files() -> list[str]:
         names = []
